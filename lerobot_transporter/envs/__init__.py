@@ -1,0 +1,38 @@
+"""Ravens in PyBullet: simulator core, tasks and the gymnasium env.
+
+Importing this package registers one gymnasium id per task, ``ravens/<task>`` (for
+example ``ravens/block-insertion``), with the task's ``max_steps`` as the ``TimeLimit``.
+It imports neither pybullet nor torch; the simulator loads when an env is built::
+
+    import gymnasium as gym
+    import lerobot_transporter.envs  # registers the ids
+    env = gym.make("ravens/block-insertion")
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+from .tasks import TASKS, get_task_class
+
+GYM_NAMESPACE = "ravens"
+ENTRY_POINT = "lerobot_transporter.envs.gym_env:RavensEnv"
+
+
+def gym_id(task: str) -> str:
+    """The gymnasium id of a task: ``ravens/<task>``."""
+    return f"{GYM_NAMESPACE}/{task}"
+
+
+def register_envs() -> None:
+    """Register every task with gymnasium (idempotent)."""
+    for name, cls in TASKS.items():
+        env_id = gym_id(name)
+        if env_id in gym.registry:
+            continue
+        gym.register(id=env_id, entry_point=ENTRY_POINT, max_episode_steps=cls.max_steps, kwargs={"task": name})
+
+
+register_envs()
+
+__all__ = ["TASKS", "get_task_class", "gym_id", "register_envs", "GYM_NAMESPACE"]

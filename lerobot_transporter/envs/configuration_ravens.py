@@ -1,0 +1,95 @@
+"""LeRobot env config ``ravens``: ``--env.type=ravens --env.task=<task>``.
+
+Importing this module registers the env type with LeRobot (it imports lerobot, hence torch;
+the plugin package ``lerobot_policy_transporter`` imports it at discovery time).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from lerobot.configs.types import FeatureType, PolicyFeature
+from lerobot.envs.configs import EnvConfig
+
+from .. import schema
+from . import GYM_NAMESPACE, TASKS, get_task_class, gym_id, register_envs
+from .gym_env import HEIGHTMAP_SOURCES, RENDER_FPS
+
+
+def _features() -> dict[str, PolicyFeature]:
+    return {
+        schema.FEATURE_ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(schema.ACTION_DIM,)),
+        "pixels/color": PolicyFeature(type=FeatureType.VISUAL, shape=(*schema.HEIGHTMAP_SHAPE, 3)),
+        schema.OBS_HEIGHTMAP: PolicyFeature(type=FeatureType.STATE, shape=schema.HEIGHTMAP_SHAPE),
+    }
+
+
+def _features_map() -> dict[str, str]:
+    return {
+        schema.FEATURE_ACTION: schema.FEATURE_ACTION,
+        "pixels/color": schema.FEATURE_COLOR,
+        schema.OBS_HEIGHTMAP: schema.FEATURE_HEIGHTMAP,
+    }
+
+
+@EnvConfig.register_subclass("ravens")
+@dataclass
+class RavensEnvConfig(EnvConfig):
+    """A Ravens task in PyBullet.
+
+    Fields:
+        task: task name (``--env.task``), one of ``lerobot_transporter.envs.TASKS``.
+        fps: frames per second written to videos; one frame per primitive.
+        episode_length: step limit; None uses the task's own ``max_steps``.
+        heightmap_source: ``cameras`` (three RGB-D cameras fused, as the paper) or
+            ``orthographic`` (one top-down orthographic render, faster).
+        include_cameras: also return raw 640x480 camera colour/depth images.
+        camera_noise: Gaussian camera noise (colour sigma 3, depth sigma 3 mm).
+        mode: object split (``train``/``val``/``test``), e.g. assembling-kits test shapes.
+        render_mode: ``rgb_array`` (the fused colour map as video frame).
+    """
+
+    task: str | None = "block-insertion"
+    fps: int = RENDER_FPS
+    episode_length: int | None = None
+    heightmap_source: str = "cameras"
+    include_cameras: bool = False
+    camera_noise: bool = False
+    mode: str = "test"
+    render_mode: str = "rgb_array"
+    features: dict[str, PolicyFeature] = field(default_factory=_features)
+    features_map: dict[str, str] = field(default_factory=_features_map)
+
+    def __post_init__(self):
+        if self.task is None:
+            raise ValueError(f"env.task: expected one of: {', '.join(sorted(TASKS))}")
+        get_task_class(self.task)  # clear error listing valid names
+        if self.heightmap_source not in HEIGHTMAP_SOURCES:
+            raise ValueError(
+                f"env.heightmap_source: expected one of {HEIGHTMAP_SOURCES}, got {self.heightmap_source!r}"
+            )
+        if self.episode_length is not None and self.episode_length < 1:
+            raise ValueError(f"env.episode_length: expected a positive number of steps, got {self.episode_length}")
+        register_envs()
+
+    @property
+    def package_name(self) -> str:
+        return "lerobot_transporter.envs"
+
+    @property
+    def gym_id(self) -> str:
+        return gym_id(self.task)
+
+    @property
+    def gym_kwargs(self) -> dict:
+        return {
+            "render_mode": self.render_mode,
+            "max_episode_steps": self.episode_length,
+            "heightmap_source": self.heightmap_source,
+            "include_cameras": self.include_cameras,
+            "camera_noise": self.camera_noise,
+            "mode": self.mode,
+        }
+
+
+__all__ = ["RavensEnvConfig", "GYM_NAMESPACE"]

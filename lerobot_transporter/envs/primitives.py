@@ -1,0 +1,151 @@
+"""Motion primitives parameterised by two poses: pick-and-place (suction) and push (spatula).
+
+They follow the original Ravens primitives (facts §1.7) with every limit in simulation
+steps: each primitive ends within its step budget and reports whether it completed.
+Poses are ``(position m, quaternion xyzw)`` of the tool tip in the world frame; offsets
+such as the approach height are applied in the pose's own frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..geometry import pose_multiply, quat_from_yaw
+
+#: Approach height above a pick or place pose (m).
+APPROACH_HEIGHT = 0.32
+#: Descent increment while looking for contact (m).
+DESCENT_STEP = 0.001
+#: How far below the commanded pose the descent may go before giving up (m).
+MAX_OVERSHOOT = 0.04
+#: Step budget of one movej call (simulation steps; 2 s at 480 Hz).
+MOVE_MAX_STEPS = 960
+#: Step budget of a whole primitive (simulation steps; 15 s at 480 Hz).
+PRIMITIVE_MAX_STEPS = 7200
+
+
+@dataclass
+class PrimitiveResult:
+    """Outcome of one primitive: ``completed`` False means a budget ran out or IK failed."""
+
+    completed: bool
+    grasped: bool = False
+    steps: int = 0
+    message: str = ""
+
+
+def _offset(pose, dz: float):
+    return pose_multiply(pose, (np.array([0.0, 0.0, dz]), np.array([0.0, 0.0, 0.0, 1.0])))
+
+
+class _Budget:
+    def __init__(self, world, max_steps: int):
+        self.world = world
+        self.start = world.steps
+        self.max_steps = max_steps
+
+    @property
+    def used(self) -> int:
+        return self.world.steps - self.start
+
+    def left(self) -> int:
+        return max(0, self.max_steps - self.used)
+
+
+def _move(robot, pose, budget: _Budget, speed: float) -> bool:
+    left = budget.left()
+    if left <= 0:
+        return False
+    return robot.movep(pose, speed=speed, max_steps=min(MOVE_MAX_STEPS, left))
+
+
+def _descend(robot, start_pose, floor_z: float, budget: _Budget, speed: float) -> tuple[bool, bool]:
+    """Lower the tool from ``start_pose`` in 1 mm steps until contact.
+
+    Returns (contact, ok): ``ok`` is False when a move ran out of steps.
+    """
+    target = start_pose
+    if not _move(robot, target, budget, speed):
+        return False, False
+    while not robot.ee.detect_contact():
+        target = _offset(target, -DESCENT_STEP)
+        if target[0][2] < floor_z:
+            return False, True
+        if not _move(robot, target, budget, speed):
+            return False, False
+    return True, True
+
+
+def pick_place(
+    world,
+    robot,
+    pick,
+    place,
+    graspable,
+    height: float = APPROACH_HEIGHT,
+    speed: float = 0.01,
+    max_steps: int = PRIMITIVE_MAX_STEPS,
+) -> PrimitiveResult:
+    """Suction pick-and-place between two tool-tip poses.
+
+    Approach above the pick (``APPROACH_HEIGHT``), descend until contact, suction on,
+    lift by ``height``; if something is held, descend from ``height`` above the place
+    until the held object touches something, release, and retreat above the place.
+    """
+    budget = _Budget(world, max_steps)
+    prepick = _offset(pick, APPROACH_HEIGHT)
+    if not _move(robot, prepick, budget, 0.01):
+        return PrimitiveResult(False, steps=budget.used, message="could not reach above the pick pose")
+    floor = pick[0][2] - MAX_OVERSHOOT
+    contact, ok = _descend(robot, prepick, floor, budget, 0.01)
+    if not ok:
+        return PrimitiveResult(False, steps=budget.used, message="pick descent ran out of steps")
+    robot.ee.activate(graspable)
+    lift = _offset(pick, height)
+    ok = _move(robot, lift, budget, speed)
+    grasped = robot.ee.check_grasp()
+    if not grasped:
+        robot.ee.release()
+        _move(robot, prepick, budget, 0.01)
+        return PrimitiveResult(ok, grasped=False, steps=budget.used, message="nothing grasped")
+    preplace = _offset(place, height)
+    floor = place[0][2] - MAX_OVERSHOOT
+    contact, ok = _descend(robot, preplace, floor, budget, speed)
+    robot.ee.release()
+    if not ok:
+        return PrimitiveResult(False, grasped=True, steps=budget.used, message="place descent ran out of steps")
+    ok = _move(robot, _offset(place, APPROACH_HEIGHT), budget, 0.01)
+    return PrimitiveResult(ok, grasped=True, steps=budget.used, message="" if ok else "retreat ran out of steps")
+
+
+#: Height of the spatula tip during a push (m).
+PUSH_HEIGHT = 0.005
+
+
+def push(world, robot, start, end, max_steps: int = PRIMITIVE_MAX_STEPS) -> PrimitiveResult:
+    """Spatula push from ``start`` to ``end`` (only their x, y are used).
+
+    As in Ravens: both ends at z = 0.005 m, the start moved 2 cm back and the end 5 cm
+    short along the push direction, spatula yaw along the direction; above the start,
+    down, one slow straight move to the end, then up.
+    """
+    budget = _Budget(world, max_steps)
+    p0 = np.array([start[0][0], start[0][1], PUSH_HEIGHT])
+    p1 = np.array([end[0][0], end[0][1], PUSH_HEIGHT])
+    d = p1 - p0
+    length = float(np.linalg.norm(d))
+    if length < 1e-6:
+        return PrimitiveResult(True, steps=0, message="zero-length push")
+    v = d / length
+    p0 = p0 - 0.02 * v
+    p1 = p1 - 0.05 * v
+    rot = quat_from_yaw(float(np.arctan2(v[1], v[0])))
+    over0 = np.array([p0[0], p0[1], 0.31])
+    over1 = np.array([p1[0], p1[1], 0.31])
+    ok = _move(robot, (over0, rot), budget, 0.01) and _move(robot, (p0, rot), budget, 0.01)
+    if ok:
+        ok = _move(robot, (p1, rot), budget, 0.003)
+    ok = _move(robot, (over1, rot), budget, 0.01) and ok
+    return PrimitiveResult(ok, steps=budget.used, message="" if ok else "push ran out of steps")

@@ -1,0 +1,223 @@
+"""The PyBullet world: one DIRECT client, the ground and workspace, bodies, stepping.
+
+All limits are counted in simulation steps (never wall-clock time), so an episode behaves
+the same on any machine. Units: metres, kilograms, seconds of simulated time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pybullet as p
+
+#: Simulation rate of demos and evaluation (Ravens: 480 Hz).
+SIM_HZ = 480
+#: Settling rule after an action: every rigid object's base speed below this, m/s.
+SETTLE_SPEED = 5e-3
+#: Step budget of one settle (Ravens has no cap; 4 s of simulated time here).
+SETTLE_MAX_STEPS = 4 * SIM_HZ
+#: Colours (RGB in [0, 1]) of the static scene.
+GROUND_RGBA = (0.55, 0.62, 0.72, 1.0)
+WORKSPACE_RGBA = (0.2, 0.2, 0.2, 1.0)
+
+
+@dataclass
+class BodyInfo:
+    """What the world knows about a task body.
+
+    ``size`` is the axis-aligned size (metres) of the body's bounding box in its own frame,
+    as used by the zone metric and reported in ``info``; ``category`` is ``"fixed"``,
+    ``"rigid"`` (graspable) or ``"deformable"``.
+    """
+
+    size: np.ndarray
+    category: str
+    name: str = ""
+    # Extra (offset, size) boxes describing the footprint, in the body frame.
+    meta: dict = field(default_factory=dict)
+
+
+class World:
+    """A PyBullet physics client with the Ravens ground plane and workspace."""
+
+    def __init__(self, hz: int = SIM_HZ):
+        self.hz = int(hz)
+        self.client = p.connect(p.DIRECT)
+        self.steps = 0
+        self.bodies: dict[int, BodyInfo] = {}
+        self._shape_cache: dict = {}
+
+    # ---------------------------------------------------------------- lifecycle
+    def reset(self) -> None:
+        """Empty the world: ground plane, workspace slab, gravity, time step."""
+        c = self.client
+        p.resetSimulation(physicsClientId=c)
+        p.setGravity(0, 0, -9.8, physicsClientId=c)
+        p.setTimeStep(1.0 / self.hz, physicsClientId=c)
+        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=c)
+        self.bodies = {}
+        self._shape_cache = {}
+        self.steps = 0
+        # Ground: an infinite plane at z = -0.001 with a large visual slab.
+        ground_col = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c)
+        ground_vis = p.createVisualShape(
+            p.GEOM_BOX, halfExtents=[3, 3, 0.0005], rgbaColor=GROUND_RGBA, physicsClientId=c
+        )
+        self.ground = p.createMultiBody(
+            0, ground_col, ground_vis, basePosition=[0, 0, -0.001], physicsClientId=c
+        )
+        # Workspace: dark grey 0.5 m x 1 m visual, its collision top at z = 0.
+        ws_col = p.createCollisionShape(p.GEOM_BOX, halfExtents=[1.0, 1.5, 0.005], physicsClientId=c)
+        ws_vis = p.createVisualShape(
+            p.GEOM_BOX, halfExtents=[0.25, 0.5, 0.0005], rgbaColor=WORKSPACE_RGBA,
+            visualFramePosition=[0, 0, 0.0045], physicsClientId=c,
+        )
+        self.workspace = p.createMultiBody(
+            0, ws_col, ws_vis, basePosition=[0.5, 0, -0.005], physicsClientId=c
+        )
+
+    def close(self) -> None:
+        if self.client is not None and p.isConnected(self.client):
+            p.disconnect(self.client)
+        self.client = None
+
+    # ---------------------------------------------------------------- stepping
+    def step(self) -> None:
+        """Advance the simulation by exactly one step."""
+        p.stepSimulation(physicsClientId=self.client)
+        self.steps += 1
+
+    def movable_bodies(self) -> list[int]:
+        return [b for b, info in self.bodies.items() if info.category != "fixed"]
+
+    def settle(self, max_steps: int = SETTLE_MAX_STEPS, speed: float = SETTLE_SPEED) -> bool:
+        """Step until every movable body's base linear speed is below ``speed`` (m/s).
+
+        Always takes at least one step. Returns False when ``max_steps`` ran out first.
+        """
+        bodies = self.movable_bodies()
+        c = self.client
+        for _ in range(max_steps):
+            self.step()
+            if all(
+                np.linalg.norm(p.getBaseVelocity(b, physicsClientId=c)[0]) < speed for b in bodies
+            ):
+                return True
+        return False
+
+    # ---------------------------------------------------------------- bodies
+    def _collision_boxes(self, boxes):
+        key = ("col", tuple((tuple(np.round(s, 6)), tuple(np.round(o, 6))) for s, o in boxes))
+        if key not in self._shape_cache:
+            self._shape_cache[key] = p.createCollisionShapeArray(
+                shapeTypes=[p.GEOM_BOX] * len(boxes),
+                halfExtents=[list(np.asarray(s) / 2) for s, _ in boxes],
+                collisionFramePositions=[list(o) for _, o in boxes],
+                physicsClientId=self.client,
+            )
+        return self._shape_cache[key]
+
+    def add_boxes(
+        self,
+        boxes,
+        pose,
+        rgba,
+        mass: float = 0.1,
+        friction: float = 0.5,
+        category: str = "rigid",
+        name: str = "",
+        size=None,
+        collision_boxes=None,
+        visual: bool = True,
+        collision: bool = True,
+    ) -> int:
+        """Add a body made of boxes.
+
+        ``boxes`` is a list of ``(size_xyz, offset_xyz)`` in the body frame (metres);
+        ``pose`` is ``(position, quaternion xyzw)``; ``mass`` 0 or ``category="fixed"``
+        makes the body static. ``size`` (the bounding-box size reported in ``info``)
+        defaults to the bounding box of the boxes. ``collision_boxes`` overrides the
+        collision geometry (defaults to ``boxes``).
+        """
+        c = self.client
+        col = -1
+        if collision:
+            col = self._collision_boxes(collision_boxes if collision_boxes is not None else boxes)
+        vis = -1
+        if visual:
+            vis = p.createVisualShapeArray(
+                shapeTypes=[p.GEOM_BOX] * len(boxes),
+                halfExtents=[list(np.asarray(s) / 2) for s, _ in boxes],
+                visualFramePositions=[list(o) for _, o in boxes],
+                rgbaColors=[list(rgba)] * len(boxes),
+                physicsClientId=c,
+            )
+        fixed = category == "fixed" or mass == 0
+        body = p.createMultiBody(
+            baseMass=0 if fixed else mass,
+            baseCollisionShapeIndex=col,
+            baseVisualShapeIndex=vis,
+            basePosition=list(pose[0]),
+            baseOrientation=list(pose[1]),
+            physicsClientId=c,
+        )
+        if collision:
+            p.changeDynamics(body, -1, lateralFriction=friction, physicsClientId=c)
+        if size is None:
+            lo = np.min([np.asarray(o) - np.asarray(s) / 2 for s, o in boxes], axis=0)
+            hi = np.max([np.asarray(o) + np.asarray(s) / 2 for s, o in boxes], axis=0)
+            size = hi - lo
+        self.bodies[body] = BodyInfo(np.asarray(size, dtype=np.float64), "fixed" if fixed else category, name)
+        return body
+
+    def add_mesh(
+        self,
+        obj_path: str,
+        pose,
+        rgba,
+        size,
+        scale=(1.0, 1.0, 1.0),
+        mass: float = 0.1,
+        friction: float = 0.5,
+        category: str = "rigid",
+        name: str = "",
+        collision: bool = True,
+        concave: bool = False,
+    ) -> int:
+        """Add a body from an OBJ mesh (generated by the project's own asset code)."""
+        c = self.client
+        col = -1
+        if collision:
+            flags = p.GEOM_FORCE_CONCAVE_TRIMESH if concave else 0
+            col = p.createCollisionShape(
+                p.GEOM_MESH, fileName=str(obj_path), meshScale=list(scale), flags=flags, physicsClientId=c
+            )
+        vis = p.createVisualShape(
+            p.GEOM_MESH, fileName=str(obj_path), meshScale=list(scale), rgbaColor=list(rgba), physicsClientId=c
+        )
+        fixed = category == "fixed" or mass == 0
+        body = p.createMultiBody(
+            0 if fixed else mass, col, vis, list(pose[0]), list(pose[1]), physicsClientId=c
+        )
+        if collision:
+            p.changeDynamics(body, -1, lateralFriction=friction, physicsClientId=c)
+        self.bodies[body] = BodyInfo(np.asarray(size, dtype=np.float64), "fixed" if fixed else category, name)
+        return body
+
+    def remove(self, body: int) -> None:
+        p.removeBody(body, physicsClientId=self.client)
+        self.bodies.pop(body, None)
+
+    # ---------------------------------------------------------------- state
+    def get_pose(self, body: int) -> tuple[np.ndarray, np.ndarray]:
+        pos, quat = p.getBasePositionAndOrientation(body, physicsClientId=self.client)
+        return np.array(pos), np.array(quat)
+
+    def set_pose(self, body: int, pose) -> None:
+        p.resetBasePositionAndOrientation(body, list(pose[0]), list(pose[1]), physicsClientId=self.client)
+        p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=self.client)
+
+    def object_info(self) -> dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """Every task body's (position m, quaternion xyzw, size m): the ground-truth state."""
+        return {b: (*self.get_pose(b), info.size.copy()) for b, info in self.bodies.items()}

@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# Create .venv with Python >= 3.12 and install lerobot-transporter (editable) with its
+# test extra. Idempotent: a second run only checks the install. No network is needed
+# beyond the package registries.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+find_python() {
+  local cand
+  for cand in "${PYTHON:-}" python3.13 python3.12 python3; do
+    [ -n "$cand" ] || continue
+    if command -v "$cand" >/dev/null 2>&1 && "$cand" -c 'import sys; sys.exit(sys.version_info < (3, 12))' 2>/dev/null; then
+      echo "$cand"; return 0
+    fi
+  done
+  # pyenv-managed interpreters (e.g. this project's machines: PYENV_VERSION=3.12.1 python3.12)
+  if command -v pyenv >/dev/null 2>&1; then
+    local v
+    for v in $(pyenv versions --bare 2>/dev/null | grep -E '^3\.(1[2-9])' | sort -V -r); do
+      local exe; exe="$(pyenv root)/versions/$v/bin/python3"
+      if [ -x "$exe" ]; then echo "$exe"; return 0; fi
+    done
+  fi
+  return 1
+}
+
+if [ ! -x .venv/bin/python ]; then
+  PY="$(find_python)" || { echo "setup: no Python >= 3.12 found (set PYTHON=/path/to/python3.12)" >&2; exit 1; }
+  echo "setup: creating .venv with $PY ($("$PY" --version))"
+  "$PY" -m venv .venv
+  .venv/bin/python -m pip install --quiet --upgrade pip wheel
+fi
+# lerobot 0.6.1 pins torch < 2.12; pip takes it from PyPI (a CUDA build, runs on the CPU).
+.venv/bin/python -m pip install --quiet -e '.[test]'
+.venv/bin/python -c 'import lerobot_transporter, lerobot_policy_transporter, pybullet; print("setup: ok")'
