@@ -54,26 +54,31 @@ class _Budget:
         return max(0, self.max_steps - self.used)
 
 
-def _move(robot, pose, budget: _Budget, speed: float) -> bool:
+def _move(robot, pose, budget: _Budget, speed: float, until=None) -> bool:
     left = budget.left()
     if left <= 0:
         return False
-    return robot.movep(pose, speed=speed, max_steps=min(MOVE_MAX_STEPS, left))
+    return robot.movep(pose, speed=speed, max_steps=min(MOVE_MAX_STEPS, left), until=until)
 
 
 def _descend(robot, start_pose, floor_z: float, budget: _Budget, speed: float) -> tuple[bool, bool]:
     """Lower the tool from ``start_pose`` in 1 mm steps until contact.
 
+    As Ravens, but the arm stops at the first simulation step with contact (``until``)
+    rather than finishing the current joint-space chunk, which in Ravens presses the
+    object a few millimetres into the table and can shift it on release.
+
     Returns (contact, ok): ``ok`` is False when a move ran out of steps.
     """
+    contact = robot.ee.detect_contact
     target = start_pose
-    if not _move(robot, target, budget, speed):
+    if not _move(robot, target, budget, speed, until=contact):
         return False, False
-    while not robot.ee.detect_contact():
+    while not contact():
         target = _offset(target, -DESCENT_STEP)
         if target[0][2] < floor_z:
             return False, True
-        if not _move(robot, target, budget, speed):
+        if not _move(robot, target, budget, speed, until=contact):
             return False, False
     return True, True
 
