@@ -32,7 +32,7 @@ ASSETS_VERSION = "1"
 #: Environment variable naming the asset root (used as is, no hash suffix).
 ENV_VAR = "LEROBOT_TRANSPORTER_ASSETS"
 #: Modules of this package whose ``generate(root)`` ``ensure_assets`` runs, in order.
-GENERATORS: list[str] = ["ur5e"]
+GENERATORS: list[str] = ["ur5e", "bowl", "kit_shapes"]
 #: File written last into a complete asset root.
 MANIFEST = "manifest.json"
 
