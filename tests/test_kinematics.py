@@ -38,3 +38,17 @@ def test_tip_ik_over_workspace_stays_in_limits_and_near_reference():
 
 def test_unreachable_pose_gives_none():
     assert K.solve_tip_ik([2.0, 0.0, 0.1], np.eye(3), spec.HOME_JOINTS) is None
+
+
+def test_wrist_never_drifts_past_the_urdf_limits():
+    """A reference near the +-2 pi wrist limit must not push the answer past it."""
+    ref = np.asarray(spec.HOME_JOINTS, dtype=float).copy()
+    ref[5] = -6.0
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        pos = rng.uniform([0.3, -0.3, 0.05], [0.7, 0.3, 0.3])
+        R = quat_to_matrix(quat_from_euler(0.0, 0.0, rng.uniform(-np.pi, np.pi)))
+        q = K.solve_tip_ik(pos, R, ref)
+        assert q is not None
+        assert np.all(q >= spec.JOINT_LOWER - 1e-9) and np.all(q <= spec.JOINT_UPPER + 1e-9)
+        ref = q

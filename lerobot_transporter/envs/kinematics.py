@@ -25,8 +25,10 @@ _D = [float(v) for v in spec.DH_D]
 _CA = [math.cos(float(v)) for v in spec.DH_ALPHA]
 _SA = [math.sin(float(v)) for v in spec.DH_ALPHA]
 _TWO_PI = 2 * math.pi
-_LO = [float(v) for v in spec.IK_LOWER_LIMITS]
-_HI = [float(v) for v in spec.IK_UPPER_LIMITS]
+#: Joint windows of the IK: Ravens' IK limits intersected with the URDF's joint limits
+#: (a target outside the URDF limits could never be reached by the motors).
+_LO = [max(float(a), float(b)) for a, b in zip(spec.IK_LOWER_LIMITS, spec.JOINT_LOWER)]
+_HI = [min(float(a), float(b)) for a, b in zip(spec.IK_UPPER_LIMITS, spec.JOINT_UPPER)]
 
 
 def _dh(theta: float, i: int) -> tuple:
@@ -132,7 +134,7 @@ def solve_tip_ik(position, rotation, reference, base_position=(0.0, 0.0, 0.0), t
 
     Each closed-form solution's angles are shifted by multiples of 2 pi to lie nearest to
     ``reference`` (then by one more 2 pi where that brings a joint inside its limit);
-    among those within ``spec.IK_LOWER_LIMITS`` .. ``IK_UPPER_LIMITS`` the one nearest to
+    among those within Ravens' IK limits and the URDF joint limits the one nearest to
     ``reference`` is returned, after a forward-kinematics check (``tol`` m). None when the
     pose is unreachable within the limits.
     """

@@ -55,10 +55,13 @@ class _Budget:
 
 
 def _move(robot, pose, budget: _Budget, speed: float, until=None) -> bool:
+    """movep within the primitive's budget; one move may take ``MOVE_MAX_STEPS`` steps at
+    the default speed of 0.01 rad/step, proportionally more at a slower speed."""
     left = budget.left()
     if left <= 0:
         return False
-    return robot.movep(pose, speed=speed, max_steps=min(MOVE_MAX_STEPS, left), until=until)
+    per_move = int(MOVE_MAX_STEPS * max(1.0, 0.01 / speed))
+    return robot.movep(pose, speed=speed, max_steps=min(per_move, left), until=until)
 
 
 def _descend(robot, start_pose, floor_z: float, budget: _Budget, speed: float) -> tuple[bool, bool]:
@@ -72,7 +75,9 @@ def _descend(robot, start_pose, floor_z: float, budget: _Budget, speed: float) -
     """
     contact = robot.ee.detect_contact
     target = start_pose
-    if not _move(robot, target, budget, speed, until=contact):
+    # The move to the start of the descent does not stop on contact: a held rope bead
+    # touches its neighbours all the way there.
+    if not _move(robot, target, budget, speed):
         return False, False
     while not contact():
         target = _offset(target, -DESCENT_STEP)
@@ -96,10 +101,11 @@ def pick_place(
     """Suction pick-and-place between two tool-tip poses.
 
     Approach above the pick (``APPROACH_HEIGHT``), descend until contact, suction on,
-    lift by ``height``; if something is held, descend from ``height`` above the place
+    lift by ``height``; (the step budget grows in proportion when ``speed``, the joint
+    speed while holding, is below 0.01 rad/step, as for the rope); if something is held, descend from ``height`` above the place
     until the held object touches something, release, and retreat above the place.
     """
-    budget = _Budget(world, max_steps)
+    budget = _Budget(world, int(max_steps * max(1.0, 0.01 / speed)))
     prepick = _offset(pick, APPROACH_HEIGHT)
     if not _move(robot, prepick, budget, 0.01):
         return PrimitiveResult(False, steps=budget.used, message="could not reach above the pick pose")
