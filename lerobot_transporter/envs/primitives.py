@@ -20,6 +20,12 @@ APPROACH_HEIGHT = 0.32
 DESCENT_STEP = 0.001
 #: How far below the commanded pose the descent may go before giving up (m).
 MAX_OVERSHOOT = 0.04
+#: Height above the expected contact where the slow 1 mm descent starts (m).
+DESCENT_START = 0.05
+#: Joint speed of the final descent (rad per step).
+DESCENT_SPEED = 0.002
+#: Straight lift of the cup after a release, before the retreat (m).
+RELEASE_CLEARANCE = 0.03
 #: Step budget of one movej call (simulation steps; 2 s at 480 Hz).
 MOVE_MAX_STEPS = 960
 #: Step budget of a whole primitive (simulation steps; 15 s at 480 Hz).
@@ -64,26 +70,33 @@ def _move(robot, pose, budget: _Budget, speed: float, until=None) -> bool:
     return robot.movep(pose, speed=speed, max_steps=min(per_move, left), until=until)
 
 
-def _descend(robot, start_pose, floor_z: float, budget: _Budget, speed: float) -> tuple[bool, bool]:
+def _descend(robot, start_pose, floor_z: float, budget: _Budget, speed: float, expected_z: float) -> tuple[bool, bool]:
     """Lower the tool from ``start_pose`` in 1 mm steps until contact.
 
-    As Ravens, but the arm stops at the first simulation step with contact (``until``)
-    rather than finishing the current joint-space chunk, which in Ravens presses the
-    object a few millimetres into the table and can shift it on release.
+    As Ravens, with two changes that keep a placed object where it was put: the tool moves
+    at ``speed`` to ``DESCENT_START`` above ``expected_z`` (where contact is expected)
+    and only then descends in 1 mm steps at ``DESCENT_SPEED`` at most; and the arm stops at
+    the first simulation step with contact (``until``) rather than finishing the current
+    joint-space chunk. Ravens' full-speed chunks hit the table at about 1 m/s, pressing
+    the object in so that it slides a centimetre or more on release.
 
     Returns (contact, ok): ``ok`` is False when a move ran out of steps.
     """
     contact = robot.ee.detect_contact
     target = start_pose
+    start_z = min(float(start_pose[0][2]), expected_z + DESCENT_START)
+    if start_z < float(start_pose[0][2]):
+        target = _offset(start_pose, start_z - float(start_pose[0][2]))
     # The move to the start of the descent does not stop on contact: a held rope bead
     # touches its neighbours all the way there.
     if not _move(robot, target, budget, speed):
         return False, False
+    slow = min(speed, DESCENT_SPEED)
     while not contact():
         target = _offset(target, -DESCENT_STEP)
         if target[0][2] < floor_z:
             return False, True
-        if not _move(robot, target, budget, speed, until=contact):
+        if not _move(robot, target, budget, slow, until=contact):
             return False, False
     return True, True
 
@@ -110,7 +123,7 @@ def pick_place(
     if not _move(robot, prepick, budget, 0.01):
         return PrimitiveResult(False, steps=budget.used, message="could not reach above the pick pose")
     floor = pick[0][2] - MAX_OVERSHOOT
-    contact, ok = _descend(robot, prepick, floor, budget, 0.01)
+    contact, ok = _descend(robot, prepick, floor, budget, 0.01, expected_z=float(pick[0][2]))
     if not ok:
         return PrimitiveResult(False, steps=budget.used, message="pick descent ran out of steps")
     robot.ee.activate(graspable)
@@ -123,11 +136,14 @@ def pick_place(
         return PrimitiveResult(ok, grasped=False, steps=budget.used, message="nothing grasped")
     preplace = _offset(place, height)
     floor = place[0][2] - MAX_OVERSHOOT
-    contact, ok = _descend(robot, preplace, floor, budget, speed)
+    contact, ok = _descend(robot, preplace, floor, budget, speed, expected_z=float(place[0][2]))
     robot.ee.release()
     if not ok:
         return PrimitiveResult(False, grasped=True, steps=budget.used, message="place descent ran out of steps")
-    ok = _move(robot, _offset(place, APPROACH_HEIGHT), budget, 0.01)
+    # Lift the cup clear first: a long joint-space move from the released pose starts
+    # sideways and drags the just-placed object by friction (1-2 cm on kit shapes).
+    ok = _move(robot, _offset(robot.tip_pose(), RELEASE_CLEARANCE), budget, 0.01)
+    ok = _move(robot, _offset(place, APPROACH_HEIGHT), budget, 0.01) and ok
     return PrimitiveResult(ok, grasped=True, steps=budget.used, message="" if ok else "retreat ran out of steps")
 
 
