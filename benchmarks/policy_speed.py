@@ -1,0 +1,103 @@
+"""Transporter policy speed at full (paper) size on CPU.
+
+Seconds per training step (forward + backward + Adam) at each batch size, seconds per
+``select_action`` (batch 1), and the peak resident memory, for each correlation
+implementation; the reference implementation (loop over samples and rotations) is the
+baseline of the printed ratios. Each case runs in its own subprocess so that its peak memory
+is its own.
+
+    python benchmarks/policy_speed.py                       # batch 1 and 8, fft + reference
+    python benchmarks/policy_speed.py --batch-sizes 1 --repeats 1 --impls fft reference
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+
+
+def run_case(impl: str, batch_size: int, repeats: int, threads: int, what: str) -> dict:
+    import torch
+
+    torch.set_num_threads(threads)
+    from lerobot_transporter.policy.configuration_transporter import TransporterConfig
+    from lerobot_transporter.policy.modeling_transporter import TransporterPolicy
+
+    torch.manual_seed(0)
+    cfg = TransporterConfig(device="cpu", correlation=impl, augment=True)
+    policy = TransporterPolicy(cfg)
+    H, W = cfg.image_shape
+    action = torch.tensor([0.5, 0.0, 0.01, 0, 0, 0, 1, 0.6, 0.1, 0.02, 0, 0, 0.3826834, 0.9238795])
+    batch = {
+        "observation.images.color": torch.rand(batch_size, 3, H, W),
+        "observation.heightmap": torch.rand(batch_size, 1, H, W) * 30.0,
+        "action": action.expand(batch_size, 14).clone(),
+    }
+    times = []
+    if what == "train":
+        opt = cfg.get_optimizer_preset().build(policy.get_optim_params())
+        policy.train()
+        for _ in range(repeats + 1):  # first step is warm-up
+            t = time.perf_counter()
+            loss, _ = policy(batch)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            times.append(time.perf_counter() - t)
+    else:
+        for _ in range(repeats + 1):
+            t = time.perf_counter()
+            policy.select_action(batch)
+            times.append(time.perf_counter() - t)
+    times = times[1:] if len(times) > 1 else times
+    return {
+        "impl": impl, "what": what, "batch_size": batch_size, "threads": threads,
+        "seconds": min(times), "seconds_all": times,
+        "peak_rss_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--batch-sizes", type=int, nargs="+", default=[1, 8])
+    ap.add_argument("--impls", nargs="+", default=["fft", "reference"])
+    ap.add_argument("--repeats", type=int, default=2, help="timed repetitions after one warm-up")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--no-select", action="store_true", help="skip the select_action timing")
+    ap.add_argument("--no-train", action="store_true", help="skip the training-step timings")
+    ap.add_argument("--case", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.case:
+        impl, bs, what = args.case.split(":")
+        print(json.dumps(run_case(impl, int(bs), args.repeats, args.threads, what)))
+        return
+
+    cases = [] if args.no_train else [(i, b, "train") for b in args.batch_sizes for i in args.impls]
+    if not args.no_select:
+        cases += [(i, 1, "select") for i in args.impls]
+    results = []
+    env = dict(os.environ, OMP_NUM_THREADS=str(args.threads), MKL_NUM_THREADS=str(args.threads))
+    for impl, bs, what in cases:
+        cmd = [sys.executable, __file__, "--case", f"{impl}:{bs}:{what}", "--repeats", str(args.repeats),
+               "--threads", str(args.threads)]
+        out = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True).stdout
+        res = json.loads(out.strip().splitlines()[-1])
+        results.append(res)
+        print(f"{what:6s} batch {bs:2d} {impl:9s} {res['seconds']:8.2f} s  peak RSS {res['peak_rss_gb']:.2f} GB",
+              flush=True)
+    base = {(r["what"], r["batch_size"]): r["seconds"] for r in results if r["impl"] == "reference"}
+    print("\n| what | batch | impl | s | s/sample | vs reference | peak RSS GB |\n|---|---|---|---|---|---|---|")
+    for r in results:
+        ref = base.get((r["what"], r["batch_size"]))
+        ratio = f"{ref / r['seconds']:.2f}x" if ref else "-"
+        print(f"| {r['what']} | {r['batch_size']} | {r['impl']} | {r['seconds']:.2f} | "
+              f"{r['seconds'] / r['batch_size']:.2f} | {ratio} | {r['peak_rss_gb']:.2f} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,251 @@
+"""Labels for the Transporter policy: pose <-> pixel / rotation bin, input normalisation and
+the random SE(2) augmentation (Ravens' ``perturb``). Torch only (numpy accepted as input).
+
+Conventions (see ``lerobot_transporter/schema.py`` and ``geometry.py``):
+
+* pixels are ``(row, col)``; row follows world +y, col follows world +x;
+  ``x = x_min + col * pixel_size``, ``y = y_min + row * pixel_size``; world -> pixel rounds;
+* quaternions are ``(x, y, z, w)``; yaw is the rotation about world +z;
+* rotation labels follow Ravens: ``theta_pick = -yaw_pick``,
+  ``theta_place = -yaw_place - theta_pick = yaw_pick - yaw_place``, then ``theta_pick = 0``;
+  ``bin = round(theta_place / (2*pi/n)) mod n``. At inference the place yaw is ``-bin * 2*pi/n``
+  (relative to a pick at yaw 0, the pick quaternion being the identity).
+* The query crop of bin ``k`` samples the input at ``pivot + R(+k * 2*pi/n) @ (q - pivot)`` in
+  ``(col, row)`` coordinates (see ``networks.rotated_crops``); the test
+  ``tests/test_policy_labels.py::test_rotation_sign_identity_features`` pins the two together.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+from torch import Tensor
+
+# Ravens' input normalisation (colour on a [0, 1] scale, height in metres).
+COLOR_MEAN = 0.18877631
+COLOR_STD = 0.07276466
+HEIGHT_MEAN = 0.00509261
+HEIGHT_STD = 0.00903967
+
+
+def _t(x, dtype=torch.float64) -> Tensor:
+    if isinstance(x, Tensor):
+        return x.to(dtype)
+    return torch.as_tensor(np.asarray(x), dtype=dtype)
+
+
+# --------------------------------------------------------------------------------------
+# Normalisation
+# --------------------------------------------------------------------------------------
+
+
+def normalize_image(raw: Tensor) -> Tensor:
+    """Raw (B, 6, H, W) input (RGB in [0, 1], height in metres x3) -> Ravens-normalised input."""
+    mean = raw.new_tensor([COLOR_MEAN] * 3 + [HEIGHT_MEAN] * 3).view(1, 6, 1, 1)
+    std = raw.new_tensor([COLOR_STD] * 3 + [HEIGHT_STD] * 3).view(1, 6, 1, 1)
+    return (raw - mean) / std
+
+
+def pad_and_normalize(raw: Tensor, pad_rows: int, pad_cols: int) -> Tensor:
+    """Zero-pad the raw input (rows top+bottom, cols left+right), THEN normalise (Ravens order:
+    padded pixels become ``-mean/std``)."""
+    padded = torch.nn.functional.pad(raw, (pad_cols, pad_cols, pad_rows, pad_rows))
+    return normalize_image(padded)
+
+
+# --------------------------------------------------------------------------------------
+# Quaternion / yaw (torch, batched, (x, y, z, w))
+# --------------------------------------------------------------------------------------
+
+
+def yaw_from_quat(q: Tensor) -> Tensor:
+    """(..., 4) quaternions (x, y, z, w) -> yaw (...) radians, as ``geometry.yaw_from_quat``."""
+    q = q / q.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+    x, y, z, w = q.unbind(-1)
+    return torch.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def quat_from_yaw(yaw: Tensor) -> Tensor:
+    """yaw (...) radians -> (..., 4) quaternion (0, 0, sin(yaw/2), cos(yaw/2))."""
+    zeros = torch.zeros_like(yaw)
+    return torch.stack([zeros, zeros, torch.sin(yaw / 2), torch.cos(yaw / 2)], dim=-1)
+
+
+# --------------------------------------------------------------------------------------
+# Pixel <-> world
+# --------------------------------------------------------------------------------------
+
+
+def xy_to_pixel(xy, bounds, pixel_size: float, shape: tuple[int, int], clip: bool = True) -> Tensor:
+    """World (..., >=2) x, y in metres -> (..., 2) long pixels (row, col), by rounding.
+
+    ``bounds`` is (3, 2) [[x_min, x_max], [y_min, y_max], [z_min, z_max]]. With ``clip`` the
+    pixel is clipped into the ``shape = (rows, cols)`` image.
+    """
+    xy = _t(xy)
+    b = _t(bounds)
+    col = torch.round((xy[..., 0] - b[0, 0]) / pixel_size)
+    row = torch.round((xy[..., 1] - b[1, 0]) / pixel_size)
+    pix = torch.stack([row, col], dim=-1).long()
+    if clip:
+        pix[..., 0] = pix[..., 0].clamp(0, shape[0] - 1)
+        pix[..., 1] = pix[..., 1].clamp(0, shape[1] - 1)
+    return pix
+
+
+def pixel_to_xyz(pix: Tensor, height_m: Tensor, bounds, pixel_size: float) -> Tensor:
+    """(B, 2) long pixels (row, col) + (B, H, W) heights in metres -> (B, 3) world xyz, metres.
+
+    z is the height map at the pixel plus ``z_min`` (as ``geometry.pix_to_xyz``).
+    """
+    b = _t(bounds, dtype=height_m.dtype).to(height_m.device)
+    row, col = pix[:, 0], pix[:, 1]
+    x = b[0, 0] + col.to(height_m.dtype) * pixel_size
+    y = b[1, 0] + row.to(height_m.dtype) * pixel_size
+    z = b[2, 0] + height_m[torch.arange(pix.shape[0], device=pix.device), row, col]
+    return torch.stack([x, y, z], dim=-1)
+
+
+# --------------------------------------------------------------------------------------
+# Action <-> labels
+# --------------------------------------------------------------------------------------
+
+
+def yaw_to_bin(theta: Tensor, n_rotations: int) -> Tensor:
+    """Angle(s) theta (radians) -> rotation bin ``round(theta / (2 pi / n)) mod n`` (long)."""
+    step = 2 * math.pi / n_rotations
+    return torch.remainder(torch.round(_t(theta) / step).long(), n_rotations)
+
+
+def action_to_labels(action, bounds, pixel_size: float, shape: tuple[int, int], n_rotations: int):
+    """(B, 14) actions -> (pick pixel (B, 2), place pixel (B, 2), place bin (B,)), all long.
+
+    World -> pixel by rounding (clipped into the image); the place bin from the place yaw
+    relative to the pick yaw with Ravens' sign convention (module docstring).
+    """
+    a = _t(action)
+    if a.ndim == 1:
+        a = a.unsqueeze(0)
+    if a.shape[-1] != 14:
+        raise ValueError(
+            f"action: expected 14 numbers per sample (pick xyz + quat xyzw, place xyz + quat xyzw), "
+            f"got shape {tuple(a.shape)}"
+        )
+    p0 = xy_to_pixel(a[:, 0:2], bounds, pixel_size, shape)
+    p1 = xy_to_pixel(a[:, 7:9], bounds, pixel_size, shape)
+    theta0 = -yaw_from_quat(a[:, 3:7])
+    theta1 = -yaw_from_quat(a[:, 10:14]) - theta0
+    return p0, p1, yaw_to_bin(theta1, n_rotations)
+
+
+def labels_to_action(p0: Tensor, p1: Tensor, place_bin: Tensor, height_m: Tensor, bounds, pixel_size: float,
+                     n_rotations: int) -> Tensor:
+    """Pick/place pixels + place bin -> (B, 14) float32 action.
+
+    Heights are read from ``height_m`` (B, H, W) metres; the pick quaternion is the identity
+    (yaw 0), the place yaw is ``-bin * 2 pi / n`` wrapped into (-pi, pi].
+    """
+    xyz0 = pixel_to_xyz(p0, height_m, bounds, pixel_size)
+    xyz1 = pixel_to_xyz(p1, height_m, bounds, pixel_size)
+    yaw = -place_bin.to(height_m.dtype) * (2 * math.pi / n_rotations)
+    yaw = torch.atan2(torch.sin(yaw), torch.cos(yaw))
+    q0 = quat_from_yaw(torch.zeros_like(yaw))
+    q1 = quat_from_yaw(yaw)
+    return torch.cat([xyz0, q0, xyz1, q1], dim=-1).to(torch.float32)
+
+
+# --------------------------------------------------------------------------------------
+# SE(2) augmentation (Ravens ``perturb``)
+# --------------------------------------------------------------------------------------
+
+
+def image_transform_matrix(theta: Tensor, trans: Tensor, pivot: Tensor) -> Tensor:
+    """(B,) rotations (rad), (B, 2) translations (px, (x=col, y=row)), (B, 2) pivots -> (B, 3, 3).
+
+    ``T = Tpivot @ [R(theta) | trans] @ Tpivot^-1``: maps an INPUT pixel (col, row, 1) to its
+    output position.
+    """
+    B = theta.shape[0]
+    c, s = torch.cos(theta), torch.sin(theta)
+    m = torch.zeros(B, 3, 3, dtype=theta.dtype, device=theta.device)
+    m[:, 0, 0], m[:, 0, 1], m[:, 1, 0], m[:, 1, 1] = c, -s, s, c
+    m[:, 2, 2] = 1
+    # R (q - pivot) + pivot + trans
+    m[:, :2, 2] = pivot + trans - torch.einsum("bij,bj->bi", m[:, :2, :2], pivot)
+    return m
+
+
+def transform_pixels(pix: Tensor, transform: Tensor) -> tuple[Tensor, Tensor]:
+    """(B, 2) (row, col) pixels through (B, 3, 3) -> (exact float (B, 2), rounded long (B, 2))."""
+    pts = torch.stack([pix[:, 1].to(transform.dtype), pix[:, 0].to(transform.dtype),
+                       torch.ones_like(pix[:, 0], dtype=transform.dtype)], dim=-1)
+    out = torch.einsum("bij,bj->bi", transform, pts)[:, :2].flip(-1)  # (row, col)
+    return out, torch.round(out).long()
+
+
+def warp_nearest(img: Tensor, transform: Tensor) -> Tensor:
+    """Warp (B, C, H, W) images by (B, 3, 3) input->output transforms, nearest neighbour,
+    zero border (like ``cv2.warpAffine(..., INTER_NEAREST)``)."""
+    B, C, H, W = img.shape
+    inv = torch.linalg.inv(transform)
+    rows, cols = torch.meshgrid(torch.arange(H, dtype=inv.dtype, device=img.device),
+                                torch.arange(W, dtype=inv.dtype, device=img.device), indexing="ij")
+    pts = torch.stack([cols, rows, torch.ones_like(rows)], dim=0).view(3, -1)  # (3, HW)
+    src = torch.einsum("bij,jn->bin", inv, pts)  # (B, 3, HW)
+    sc = torch.round(src[:, 0]).long()
+    sr = torch.round(src[:, 1]).long()
+    valid = (sc >= 0) & (sc < W) & (sr >= 0) & (sr < H)
+    idx = (sr.clamp(0, H - 1) * W + sc.clamp(0, W - 1))  # (B, HW)
+    flat = img.reshape(B, C, H * W)
+    out = torch.gather(flat, 2, idx.unsqueeze(1).expand(B, C, H * W))
+    out = out * valid.unsqueeze(1).to(img.dtype)
+    return out.view(B, C, H, W)
+
+
+def sample_perturbation(p0: Tensor, p1: Tensor, shape: tuple[int, int], rot_sigma: float = math.pi / 3,
+                        trans_sigma: float | None = None, max_tries: int = 1000,
+                        generator: torch.Generator | None = None) -> Tensor:
+    """Random SE(2) image transforms (B, 3, 3) (float64) keeping both label pixels inside.
+
+    theta ~ N(0, rot_sigma^2) (60 deg), translation ~ N(0, (min(H, W)/6)^2) px per axis,
+    pivot = image centre; samples whose pick or place pixel (exact or rounded) would leave the
+    image are drawn again. Uses torch's RNG (``generator`` or the global one).
+    """
+    H, W = shape
+    B = p0.shape[0]
+    if trans_sigma is None:
+        trans_sigma = min(H, W) / 6.0
+    pivot = torch.tensor([W / 2.0, H / 2.0], dtype=torch.float64).expand(B, 2)
+    out = torch.eye(3, dtype=torch.float64).repeat(B, 1, 1)
+    todo = torch.ones(B, dtype=torch.bool)
+    for _ in range(max_tries):
+        n = int(todo.sum())
+        if n == 0:
+            break
+        theta = torch.randn(n, dtype=torch.float64, generator=generator) * rot_sigma
+        trans = torch.randn(n, 2, dtype=torch.float64, generator=generator) * trans_sigma
+        m = image_transform_matrix(theta, trans, pivot[:n])
+        ok = torch.ones(n, dtype=torch.bool)
+        for p in (p0[todo].cpu(), p1[todo].cpu()):
+            exact, rounded = transform_pixels(p, m)
+            for q in (exact, rounded.to(torch.float64)):
+                ok &= (q[:, 0] >= 0) & (q[:, 1] >= 0) & (q[:, 0] < H) & (q[:, 1] < W)
+        ids = torch.nonzero(todo).squeeze(1)[ok]
+        out[ids] = m[ok]
+        todo[ids] = False
+    return out  # samples never accepted keep the identity
+
+
+def perturb(raw: Tensor, p0: Tensor, p1: Tensor, rot_sigma: float = math.pi / 3,
+            generator: torch.Generator | None = None):
+    """Ravens ``perturb`` for a batch: warp (B, C, H, W) raw images and move the (B, 2) pick and
+    place pixels with the same random SE(2) transform. Rotation labels are unchanged (pick
+    and place rotate together). Returns (images, p0, p1)."""
+    H, W = raw.shape[-2:]
+    m = sample_perturbation(p0, p1, (H, W), rot_sigma=rot_sigma, generator=generator)
+    img = warp_nearest(raw, m.to(raw.device))
+    _, q0 = transform_pixels(p0.cpu(), m)
+    _, q1 = transform_pixels(p1.cpu(), m)
+    return img, q0.to(p0.device), q1.to(p1.device)

@@ -1,0 +1,141 @@
+"""``TransporterPolicy``: the SE(2) Transporter Network (Zeng et al. 2020) as a LeRobot policy.
+
+* pick  = ``Attention``: FCN over the 6-channel (RGB + 3x height) input, softmax over pixels;
+* place = ``Transport``: key FCN on the padded input, query FCN on 36 rotated crops around
+  the pick, cross-correlation -> (36, H, W) logits, softmax over all of them.
+
+Training labels come from the 14-number action inside ``forward`` (``labels.action_to_labels``);
+the random SE(2) augmentation (``labels.perturb``) is applied there too, to image and labels
+together. The pick and place losses are summed: their parameters are disjoint, so one Adam on
+the sum equals the paper's two optimisers. No simulator is imported here.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from lerobot.policies.pretrained import PreTrainedPolicy
+from torch import Tensor
+
+from .configuration_transporter import ACTION_DIM, ACTION_KEY, TransporterConfig
+from .labels import action_to_labels, labels_to_action, perturb
+from .networks import Attention, Transport, scaled_widths
+
+
+class TransporterPolicy(PreTrainedPolicy):
+    config_class = TransporterConfig
+    name = "transporter"
+
+    def __init__(self, config: TransporterConfig, **kwargs):  # dataset_stats / dataset_meta ignored
+        super().__init__(config)
+        config.validate_features()
+        self.config = config
+        widths = scaled_widths(config.width_divisor)
+        self.attention = Attention(widths)
+        self.transport = Transport(config.n_rotations, config.crop_size, config.transport_channels, widths,
+                                   config.correlation)
+
+    # ---- LeRobot contract --------------------------------------------------------------
+
+    def get_optim_params(self):
+        return self.parameters()
+
+    def reset(self) -> None:
+        """Nothing to reset: the policy is stateless (one action per observation)."""
+
+    def inputs(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
+        """Batch -> raw input (B, 6, H, W) float32 (RGB in [0, 1], height in metres x 3) and the
+        height map (B, H, W) in metres. Accepts colour (B, 3, H, W) float [0, 1] or uint8 and
+        the height map as (B, H, W) (env loop) or (B, 1, H, W) (dataset)."""
+        cfg = self.config
+        h, w = cfg.image_shape
+        if cfg.color_key not in batch:
+            raise KeyError(f"transporter: batch has no '{cfg.color_key}' (keys: {sorted(batch)})")
+        if cfg.height_key not in batch:
+            raise KeyError(f"transporter: batch has no '{cfg.height_key}' (keys: {sorted(batch)})")
+        color = batch[cfg.color_key]
+        if color.dtype == torch.uint8:
+            color = color.float() / 255.0
+        if color.ndim == 3:
+            color = color.unsqueeze(0)
+        if color.shape[1:] != (3, h, w):
+            raise ValueError(f"transporter: '{cfg.color_key}' has shape {tuple(color.shape)}; expected (B, 3, {h}, {w})")
+        height = batch[cfg.height_key]
+        if height.ndim == 4:
+            if height.shape[1] != 1:
+                raise ValueError(f"transporter: '{cfg.height_key}' has shape {tuple(height.shape)}; expected (B, 1, {h}, {w})")
+            height = height[:, 0]
+        elif height.ndim == 2:
+            height = height.unsqueeze(0)
+        if height.shape[1:] != (h, w):
+            raise ValueError(f"transporter: '{cfg.height_key}' has shape {tuple(height.shape)}; expected (B, {h}, {w})")
+        height = height.to(torch.float32)
+        if cfg.height_unit == "mm":
+            height = height / 1000.0
+        color = color.to(torch.float32)
+        raw = torch.cat([color, height.unsqueeze(1).expand(-1, 3, -1, -1)], dim=1)
+        return raw, height
+
+    def labels(self, action: Tensor, batch_size: int) -> tuple[Tensor, Tensor, Tensor]:
+        """(B, 14) action -> pick pixel (B, 2), place pixel (B, 2), place bin (B,) (long)."""
+        cfg = self.config
+        if action.numel() != batch_size * ACTION_DIM or action.shape[-1] != ACTION_DIM:
+            raise ValueError(
+                f"transporter: '{ACTION_KEY}' has shape {tuple(action.shape)}; expected ({batch_size}, {ACTION_DIM}) "
+                "(pick xyz + quat xyzw, place xyz + quat xyzw)"
+            )
+        a = action.reshape(batch_size, ACTION_DIM)
+        p0, p1, rot = action_to_labels(a.detach().cpu(), cfg.bounds_array, cfg.pixel_size, cfg.image_shape,
+                                       cfg.n_rotations)
+        return p0, p1, rot
+
+    def losses(self, raw: Tensor, p0: Tensor, p1: Tensor, rot: Tensor) -> tuple[Tensor, Tensor]:
+        """Per-sample cross-entropy losses (pick, place), each (B,)."""
+        h, w = self.config.image_shape
+        dev = raw.device
+        p0, p1, rot = p0.to(dev), p1.to(dev), rot.to(dev)
+        pick = self.attention(raw).flatten(1)
+        loss_pick = F.cross_entropy(pick, p0[:, 0] * w + p0[:, 1], reduction="none")
+        place = self.transport(raw, p0).flatten(1)
+        target = (rot * h + p1[:, 0]) * w + p1[:, 1]
+        loss_place = F.cross_entropy(place, target, reduction="none")
+        return loss_pick, loss_place
+
+    def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
+        raw, _ = self.inputs(batch)
+        p0, p1, rot = self.labels(batch[ACTION_KEY], raw.shape[0])
+        if self.training and self.config.augment:
+            raw, p0, p1 = self.augment(raw, p0, p1)
+        loss_pick, loss_place = self.losses(raw, p0, p1, rot)
+        per_sample = loss_pick + loss_place
+        info = {"loss_pick": float(loss_pick.detach().mean()), "loss_place": float(loss_place.detach().mean())}
+        if reduction == "none":
+            return per_sample, info
+        return per_sample.mean(), info
+
+    def augment(self, raw: Tensor, p0: Tensor, p1: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """Random SE(2) transform of images and label pixels (torch's global RNG)."""
+        return perturb(raw, p0, p1, rot_sigma=math.radians(self.config.aug_rotation_std_deg))
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        """(B, 1, 14): argmax pick pixel, argmax place pixel + bin -> two world poses."""
+        cfg = self.config
+        h, w = cfg.image_shape
+        raw, height = self.inputs(batch)
+        pick = self.attention(raw).flatten(1).argmax(dim=1)
+        p0 = torch.stack([pick // w, pick % w], dim=1)
+        place = self.transport(raw, p0).flatten(1).argmax(dim=1)
+        rot = place // (h * w)
+        rest = place % (h * w)
+        p1 = torch.stack([rest // w, rest % w], dim=1)
+        action = labels_to_action(p0, p1, rot, height, cfg.bounds_array, cfg.pixel_size, cfg.n_rotations)
+        return action.unsqueeze(1)
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        """(B, 14) float32 action for LeRobot's env loop."""
+        self.eval()
+        return self.predict_action_chunk(batch)[:, 0]

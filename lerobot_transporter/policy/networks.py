@@ -1,0 +1,230 @@
+"""Transporter networks (torch only): ResNet43_8s FCN, attention (pick), transport (place),
+rotated query crops and three interchangeable implementations of the 36-rotation
+cross-correlation (reference loop, grouped conv2d, FFT).
+
+Tensors are channel-first: images (B, C, H, W); pixels (B, 2) long (row, col).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from .labels import pad_and_normalize
+
+#: Stage widths of ResNet43_8s at paper size: stem, 5 encoder stages (64 s1, 128 s2, 256 s2,
+#: 512 s2, 256 s1), 2 decoder stages after upsampling (128, 64) and the final stage (16).
+PAPER_WIDTHS = (64, 64, 128, 256, 512, 256, 128, 64, 16)
+ENCODER_STRIDES = (1, 2, 2, 2, 1)
+
+
+def _conv(cin: int, cout: int, k: int, stride: int = 1) -> nn.Conv2d:
+    conv = nn.Conv2d(cin, cout, k, stride=stride, padding=k // 2, bias=True)
+    nn.init.xavier_uniform_(conv.weight)  # Keras glorot-uniform, zero bias
+    nn.init.zeros_(conv.bias)
+    return conv
+
+
+class Bottleneck(nn.Module):
+    """1x1 -> 3x3 ('same') -> 1x1, all with bias, ReLU between; residual add; ReLU after the
+    add unless ``activation`` is False. ``project`` adds the 1x1 projection shortcut (the
+    "conv block"); the stride sits on the first 1x1 conv and on the shortcut (ResNet-v1)."""
+
+    def __init__(self, cin: int, width: int, cout: int, stride: int = 1, project: bool = False,
+                 activation: bool = True):
+        super().__init__()
+        self.conv1 = _conv(cin, width, 1, stride)
+        self.conv2 = _conv(width, width, 3)
+        self.conv3 = _conv(width, cout, 1)
+        self.shortcut = _conv(cin, cout, 1, stride) if project else None
+        if not project and (cin != cout or stride != 1):
+            raise ValueError("an identity block needs cin == cout and stride 1")
+        self.activation = activation
+
+    def forward(self, x: Tensor) -> Tensor:
+        y = F.relu(self.conv1(x))
+        y = F.relu(self.conv2(y))
+        y = self.conv3(y)
+        y = y + (self.shortcut(x) if self.shortcut is not None else x)
+        return F.relu(y) if self.activation else y
+
+
+def _stage(cin: int, width: int, cout: int, stride: int = 1, activation: bool = True) -> nn.Sequential:
+    return nn.Sequential(
+        Bottleneck(cin, width, cout, stride, project=True, activation=activation),
+        Bottleneck(cout, width, cout, 1, project=False, activation=activation),
+    )
+
+
+class ResNet43_8s(nn.Module):
+    """Ravens' ResNet43_8s: conv3x3 stem + ReLU, stages 64 (s1), 128 (s2), 256 (s2), 512 (s2),
+    256 (s1), bilinear x2, 128, bilinear x2, 64, bilinear x2, final stage of width 16 with
+    ``out_channels`` outputs and no ReLU. Output resolution = input resolution (input sides
+    must be multiples of 8). 9,833,203 parameters for 6 -> 1 at paper size.
+
+    ``widths`` (9 numbers, see ``PAPER_WIDTHS``) is only changed for tests and smoke runs.
+    """
+
+    def __init__(self, in_channels: int, out_channels: int, widths: tuple[int, ...] = PAPER_WIDTHS):
+        super().__init__()
+        if len(widths) != 9:
+            raise ValueError(f"ResNet43_8s widths: expected 9 numbers, got {widths}")
+        w = list(widths)
+        self.stem = _conv(in_channels, w[0], 3)
+        enc = []
+        cin = w[0]
+        for width, stride in zip(w[1:6], ENCODER_STRIDES, strict=True):
+            enc.append(_stage(cin, width, width, stride))
+            cin = width
+        self.encoder = nn.Sequential(*enc)
+        self.dec1 = _stage(cin, w[6], w[6])
+        self.dec2 = _stage(w[6], w[7], w[7])
+        self.head = _stage(w[7], w[8], out_channels, activation=False)
+
+    @staticmethod
+    def _up(x: Tensor) -> Tensor:
+        return F.interpolate(x, scale_factor=2, mode="bilinear", align_corners=False)
+
+    def forward(self, x: Tensor) -> Tensor:
+        x = F.relu(self.stem(x))
+        x = self.encoder(x)
+        x = self.dec1(self._up(x))
+        x = self.dec2(self._up(x))
+        return self.head(self._up(x))
+
+
+def scaled_widths(divisor: int) -> tuple[int, ...]:
+    """Paper widths divided by ``divisor`` (at least 1 channel each)."""
+    return tuple(max(1, w // divisor) for w in PAPER_WIDTHS)
+
+
+# --------------------------------------------------------------------------------------
+# Attention (pick)
+# --------------------------------------------------------------------------------------
+
+
+class Attention(nn.Module):
+    """Pick FCN over the 6-channel input zero-padded to a square, normalised after padding;
+    one output channel cropped back to (H, W). Returns logits (B, H, W) (softmax over all
+    pixels is applied by the loss / argmax)."""
+
+    def __init__(self, widths: tuple[int, ...] = PAPER_WIDTHS):
+        super().__init__()
+        self.net = ResNet43_8s(6, 1, widths)
+
+    def forward(self, raw: Tensor) -> Tensor:
+        H, W = raw.shape[-2:]
+        side = max(H, W)
+        pr, pc = (side - H) // 2, (side - W) // 2
+        x = pad_and_normalize(raw, pr, pc)
+        out = self.net(x)[:, 0]
+        return out[:, pr:pr + H, pc:pc + W]
+
+
+# --------------------------------------------------------------------------------------
+# Transport (place)
+# --------------------------------------------------------------------------------------
+
+
+def rotation_offsets(n_rotations: int, crop_size: int, pad: int, device=None) -> tuple[Tensor, Tensor]:
+    """Integer (d_row, d_col) offsets (n, crop*crop) from the pivot that crop pixel (i, j) of
+    bin k samples: nearest of ``R(+k 2pi/n) @ (j - pad, i - pad)`` in (col, row) coordinates."""
+    ij = torch.arange(crop_size, dtype=torch.float64) - pad
+    ii, jj = torch.meshgrid(ij, ij, indexing="ij")  # row offset, col offset
+    th = torch.arange(n_rotations, dtype=torch.float64) * (2 * math.pi / n_rotations)
+    c, s = torch.cos(th).view(-1, 1, 1), torch.sin(th).view(-1, 1, 1)
+    dx = c * jj - s * ii
+    dy = s * jj + c * ii
+    dr = torch.round(dy).long().view(n_rotations, -1)
+    dc = torch.round(dx).long().view(n_rotations, -1)
+    return dr.to(device), dc.to(device)
+
+
+def rotated_crops(img: Tensor, p0: Tensor, n_rotations: int, crop_size: int, pad: int) -> Tensor:
+    """The query crops: (B, C, Hp, Wp) padded+normalised images, pick pixels (B, 2) in UNPADDED
+    coordinates -> (B, n, C, crop, crop).
+
+    Crop k is the image rotated about the pick pixel (``p0 + pad``) by ``+k 2pi/n`` with the
+    output->input mapping ``src = pivot + R(theta_k) (q - pivot)`` (x = col, y = row), nearest
+    neighbour, 0 outside the padded image; then the crop whose top-left corner is the pick
+    pixel in padded coordinates (i.e. centred on the pick).
+    """
+    B, C, Hp, Wp = img.shape
+    dr, dc = rotation_offsets(n_rotations, crop_size, pad, img.device)  # (n, K)
+    r = p0[:, 0].view(B, 1, 1) + pad + dr.unsqueeze(0)  # (B, n, K)
+    c = p0[:, 1].view(B, 1, 1) + pad + dc.unsqueeze(0)
+    valid = (r >= 0) & (r < Hp) & (c >= 0) & (c < Wp)
+    idx = (r.clamp(0, Hp - 1) * Wp + c.clamp(0, Wp - 1)).view(B, 1, -1)  # (B, 1, n*K)
+    flat = img.reshape(B, C, Hp * Wp)
+    out = torch.gather(flat, 2, idx.expand(B, C, idx.shape[-1]))  # (B, C, n*K)
+    out = out * valid.view(B, 1, -1).to(img.dtype)
+    return out.view(B, C, n_rotations, crop_size, crop_size).permute(0, 2, 1, 3, 4)
+
+
+def correlate_reference(key: Tensor, kernel: Tensor) -> Tensor:
+    """Straightforward cross-correlation: loop over samples and rotations.
+
+    key (B, C, Hk, Wk), kernel (B, n, C, kh, kw) -> (B, n, Hk-kh+1, Wk-kw+1) ('VALID')."""
+    B, n = kernel.shape[:2]
+    rows = []
+    for b in range(B):
+        per_rot = [F.conv2d(key[b:b + 1], kernel[b, k:k + 1]) for k in range(n)]
+        rows.append(torch.cat(per_rot, dim=1))
+    return torch.cat(rows, dim=0)
+
+
+def correlate_grouped(key: Tensor, kernel: Tensor) -> Tensor:
+    """One grouped conv2d over the whole batch (groups = B)."""
+    B, n, C, kh, kw = kernel.shape
+    out = F.conv2d(key.reshape(1, B * C, *key.shape[-2:]), kernel.reshape(B * n, C, kh, kw), groups=B)
+    return out.view(B, n, *out.shape[-2:])
+
+
+def correlate_fft(key: Tensor, kernel: Tensor) -> Tensor:
+    """Cross-correlation through real FFTs of the key's size (no wrap-around inside the VALID
+    window); channels summed in the frequency domain. Computed in float32 or better."""
+    B, n, C, kh, kw = kernel.shape
+    Hk, Wk = key.shape[-2:]
+    dtype = key.dtype if key.dtype == torch.float64 else torch.float32
+    fk = torch.fft.rfft2(key.to(dtype), s=(Hk, Wk))  # (B, C, Hk, Wk//2+1)
+    fq = torch.fft.rfft2(kernel.to(dtype), s=(Hk, Wk))  # (B, n, C, ...)
+    prod = torch.einsum("bcij,bncij->bnij", fk, fq.conj())
+    out = torch.fft.irfft2(prod, s=(Hk, Wk))
+    return out[..., : Hk - kh + 1, : Wk - kw + 1].to(key.dtype)
+
+
+CORRELATIONS = {"reference": correlate_reference, "grouped": correlate_grouped, "fft": correlate_fft}
+
+
+class Transport(nn.Module):
+    """Place head: key FCN on the padded image, query FCN on the n rotated crops around the
+    pick; the query features, padded by one row and column (bottom/right), are the kernel of a
+    cross-correlation with the key features -> logits (B, n, H, W)."""
+
+    def __init__(self, n_rotations: int = 36, crop_size: int = 64, out_channels: int = 3,
+                 widths: tuple[int, ...] = PAPER_WIDTHS, correlation: str = "fft"):
+        super().__init__()
+        if correlation not in CORRELATIONS:
+            raise ValueError(f"correlation: expected one of {sorted(CORRELATIONS)}, got {correlation!r}")
+        self.n_rotations = n_rotations
+        self.crop_size = crop_size
+        self.pad = crop_size // 2
+        self.correlation = correlation
+        self.key = ResNet43_8s(6, out_channels, widths)
+        self.query = ResNet43_8s(6, out_channels, widths)
+
+    def features(self, raw: Tensor, p0: Tensor) -> tuple[Tensor, Tensor]:
+        """-> key features (B, d, H+2pad, W+2pad) and kernels (B, n, d, crop+1, crop+1)."""
+        x = pad_and_normalize(raw, self.pad, self.pad)
+        crops = rotated_crops(x, p0, self.n_rotations, self.crop_size, self.pad)
+        B, n = crops.shape[:2]
+        q = self.query(crops.reshape(B * n, *crops.shape[2:]))
+        q = F.pad(q, (0, 1, 0, 1)).view(B, n, q.shape[1], self.crop_size + 1, self.crop_size + 1)
+        return self.key(x), q
+
+    def forward(self, raw: Tensor, p0: Tensor, correlation: str | None = None) -> Tensor:
+        key, kernel = self.features(raw, p0)
+        return CORRELATIONS[correlation or self.correlation](key, kernel)

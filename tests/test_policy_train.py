@@ -1,0 +1,71 @@
+"""``lerobot-train --policy.type=transporter`` smoke run on a tiny synthetic LeRobot dataset
+(guide §3.4 features: colour image, height map as a depth image in mm, 14-number action),
+then reload of its checkpoint with ``TransporterPolicy.from_pretrained``."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import torch
+
+from lerobot_transporter.schema import ACTION_NAMES
+
+H, W = 80, 40  # 12.5 mm pixels over the Ravens workspace (tiny config)
+POLICY_ARGS = ["--policy.type=transporter", "--policy.pixel_size=0.0125", "--policy.crop_size=16",
+               "--policy.n_rotations=12", "--policy.width_divisor=16", "--policy.device=cpu"]
+
+
+def _make_dataset(root):
+    os.environ.setdefault("HF_HUB_OFFLINE", "1")
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    features = {
+        "observation.images.color": {"dtype": "image", "shape": (H, W, 3), "names": ["height", "width", "channels"]},
+        "observation.heightmap": {"dtype": "image", "shape": (H, W, 1), "names": ["height", "width", "channels"],
+                                  "info": {"is_depth_map": True, "depth_unit": "mm"}},
+        "action": {"dtype": "float32", "shape": (14,), "names": ACTION_NAMES},
+        "next.reward": {"dtype": "float32", "shape": (1,), "names": None},
+        "next.success": {"dtype": "bool", "shape": (1,), "names": None},
+    }
+    ds = LeRobotDataset.create("local/transporter_tiny", fps=10, features=features, root=root, use_videos=False)
+    rng = np.random.default_rng(0)
+    for length in (1, 2):
+        for t in range(length):
+            action = np.array([0.4, -0.1, 0.01, 0, 0, 0, 1, 0.6, 0.2, 0.02, 0, 0, 0.3826834, 0.9238795], np.float32)
+            action[[0, 7]] += rng.uniform(-0.05, 0.05, 2).astype(np.float32)
+            ds.add_frame({
+                "observation.images.color": rng.integers(0, 256, (H, W, 3), dtype=np.uint8),
+                "observation.heightmap": (rng.random((H, W, 1)) * 40).astype(np.float32),
+                "action": action,
+                "next.reward": np.array([float(t == length - 1)], np.float32),
+                "next.success": np.array([t == length - 1], bool),
+                "task": "tiny",
+            })
+        ds.save_episode()
+    ds.finalize()
+
+
+def test_lerobot_train_smoke_and_reload(tmp_path):
+    root = tmp_path / "data"
+    _make_dataset(root)
+    out = tmp_path / "train"
+    env = dict(os.environ, HF_HUB_OFFLINE="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    cmd = [sys.executable, "-m", "lerobot.scripts.lerobot_train", "--dataset.repo_id=local/transporter_tiny",
+           f"--dataset.root={root}", *POLICY_ARGS, "--num_workers=0", "--steps=2", "--batch_size=2",
+           "--env_eval_freq=0", "--save_freq=2", "--log_freq=1", "--wandb.enable=false", f"--output_dir={out}"]
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-5000:]
+    ckpt = out / "checkpoints" / "last" / "pretrained_model"
+    for name in ("config.json", "model.safetensors", "policy_preprocessor.json", "policy_postprocessor.json"):
+        assert (ckpt / name).exists(), name
+
+    from lerobot_transporter.policy.modeling_transporter import TransporterPolicy
+
+    policy = TransporterPolicy.from_pretrained(ckpt)
+    assert policy.config.width_divisor == 16 and policy.config.image_shape == (H, W)
+    assert policy.config.input_features["observation.heightmap"].shape == (1, H, W)
+    batch = {"observation.images.color": torch.rand(1, 3, H, W), "observation.heightmap": torch.rand(1, H, W) * 30}
+    assert policy.select_action(batch).shape == (1, 14)
