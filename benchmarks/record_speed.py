@@ -1,0 +1,90 @@
+"""Recording speed and disk cost of oracle demonstrations as LeRobot datasets.
+
+For each task: episodes per hour with 1 and 2 workers (recording into a fresh dataset), the same
+episodes simulated without writing (the writing overhead, side by side), and bytes per frame on
+disk with the maps only and with the raw cameras. Prints a markdown table.
+
+    HF_HUB_OFFLINE=1 .venv/bin/python benchmarks/record_speed.py --tasks block-insertion --episodes 3 \\
+        --heightmap-source orthographic
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+
+def dir_bytes(root: Path) -> int:
+    return sum(p.stat().st_size for p in root.rglob("*") if p.is_file() and "ravens_recording" not in p.name)
+
+
+def sim_only(task: str, seeds: list[int], heightmap_source: str, include_cameras: bool) -> float:
+    import gymnasium as gym
+
+    from lerobot_transporter.datasets.recorder import simulate_episode
+    from lerobot_transporter.envs import gym_id
+
+    env = gym.make(gym_id(task), heightmap_source=heightmap_source, include_cameras=include_cameras)
+    t0 = time.perf_counter()
+    for s in seeds:
+        simulate_episode(env, s, include_cameras)
+    dt = time.perf_counter() - t0
+    env.close()
+    return dt
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--tasks", nargs="+", default=["block-insertion"])
+    ap.add_argument("--episodes", type=int, default=3)
+    ap.add_argument("--workers", nargs="+", type=int, default=[1, 2])
+    ap.add_argument("--heightmap-source", default="orthographic", choices=["orthographic", "cameras"])
+    ap.add_argument("--skip-cameras", action="store_true", help="skip the --include-cameras size run")
+    args = ap.parse_args(argv)
+    from lerobot_transporter.datasets.recorder import record, seed_for
+
+    # warm imports (lerobot, torch) so they are not charged to the first run
+    import lerobot.datasets.lerobot_dataset  # noqa: F401
+
+    rows = []
+    tmp = Path(tempfile.mkdtemp(prefix="record_speed_"))
+    try:
+        for task in args.tasks:
+            for k in args.workers:
+                root = tmp / f"{task}-k{k}"
+                t0 = time.perf_counter()
+                res = record(task, args.episodes, root, "local/bench", workers=k, progress=False,
+                             heightmap_source=args.heightmap_source, commit_every=0)
+                wall = time.perf_counter() - t0
+                seeds = [seed_for("train", i) for i in range(res.tried)]
+                frames = res.episodes and __import__("json").loads((root / "meta/info.json").read_text())["total_frames"]
+                sim = sim_only(task, seeds, args.heightmap_source, False) if k == 1 else float("nan")
+                rows.append((task, k, res.episodes, frames, wall, res.commit_s, sim, dir_bytes(root) / frames, "maps"))
+            if not args.skip_cameras:
+                root = tmp / f"{task}-cams"
+                res = record(task, 1, root, "local/bench", progress=False, heightmap_source=args.heightmap_source,
+                             include_cameras=True)
+                frames = __import__("json").loads((root / "meta/info.json").read_text())["total_frames"]
+                rows.append((task, 1, res.episodes, frames, res.elapsed_s, res.commit_s, float("nan"),
+                             dir_bytes(root) / frames, "maps + 3 raw RGB-D cameras"))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    print(f"\nheightmap source: {args.heightmap_source}; episodes per run: {args.episodes}\n")
+    print("| task | workers | stored | episodes | frames | episodes/h (recording) | sim-only episodes/h | writing overhead | commit s | MB/frame on disk |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for task, k, n, frames, wall, commit_s, sim, bpf, stored in rows:
+        rate = n / wall * 3600
+        if sim == sim:  # not NaN
+            sim_rate = f"{n / sim * 3600:.0f}"
+            over = f"{(wall - sim) / sim * 100:+.0f}%"
+        else:
+            sim_rate, over = "-", "-"
+        print(f"| {task} | {k} | {stored} | {n} | {frames} | {rate:.0f} | {sim_rate} | {over} | {commit_s:.2f} | {bpf / 1e6:.3f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
