@@ -30,6 +30,9 @@ Observation (what the gymnasium env returns)
 * ``obs["heightmap"]``: float32 (320, 160), height above the table in **millimetres**
   (LeRobot stores the height map as a depth image in mm, which round-trips exactly).
   LeRobot's env loop turns it into ``observation.heightmap``.
+* ``obs["agent_pos"]``: float32 (7,), the tool tip pose (x, y, z m, qx, qy, qz, qw) at the
+  time of the observation; LeRobot's env loop turns it into ``observation.state`` (what
+  LeRobot's generic policies such as ACT expect as robot state).
 * Only when asked for (``include_cameras=True``): ``obs["pixels"]["<camera>"]`` uint8
   (480, 640, 3) raw camera colour and ``obs["depth_<camera>"]`` float32 (480, 640) raw
   camera depth in millimetres, for cameras ``front``, ``left``, ``right``.
@@ -84,6 +87,10 @@ ACTION_Z_RANGE = (-0.05, 0.5)
 OBS_PIXELS = "pixels"
 OBS_COLOR = "color"
 OBS_HEIGHTMAP = "heightmap"
+OBS_AGENT_POS = "agent_pos"
+#: Length and names of the robot state (tool tip pose).
+STATE_DIM = 7
+STATE_NAMES = ["tip_x", "tip_y", "tip_z", "tip_qx", "tip_qy", "tip_qz", "tip_qw"]
 CAMERA_NAMES = ("front", "left", "right")
 CAMERA_IMAGE_SHAPE = (480, 640)
 
@@ -92,6 +99,7 @@ CAMERA_IMAGE_SHAPE = (480, 640)
 FEATURE_COLOR = "observation.images.color"
 FEATURE_HEIGHTMAP = "observation.heightmap"
 FEATURE_ACTION = "action"
+FEATURE_STATE = "observation.state"
 
 
 def camera_color_key(camera: str) -> str:

@@ -89,12 +89,14 @@ def test_feature_names_follow_schema_and_traps():
 
     feats = F.build_features(3, include_cameras=True)
     assert feats[schema.FEATURE_COLOR]["shape"] == (320, 160, 3)
-    assert feats[schema.FEATURE_HEIGHTMAP]["info"] == {"is_depth_map": True, "depth_unit": "mm"}
+    assert feats[schema.FEATURE_HEIGHTMAP]["dtype"] == "float32" and tuple(feats[schema.FEATURE_HEIGHTMAP]["shape"]) == (320, 160)
     assert feats[schema.FEATURE_ACTION]["names"] == schema.ACTION_NAMES
     assert feats[F.FEATURE_GT_POSES]["shape"] == (21,)
     for k, ft in feats.items():
         assert "/" not in k and (ft["dtype"] == "image" or "image" not in k)
-        assert ft["dtype"] == "image" or len(ft["shape"]) == 1  # no 2-D float features (stats trap)
+        # no 2-D float features (stats trap) except the height map, whose stats stay
+        # consistent because every episode has >= 2 frames (tested below)
+        assert ft["dtype"] == "image" or len(ft["shape"]) == 1 or k == schema.FEATURE_HEIGHTMAP
 
 
 def test_record_two_tasks_bit_exact(recorded, tmp_path):
@@ -109,10 +111,10 @@ def test_record_two_tasks_bit_exact(recorded, tmp_path):
             got_c = dump[f"{i}|observation.images.color"]  # float CHW in [0, 1]
             np.testing.assert_array_equal(np.round(got_c * 255).astype(np.uint8).transpose(1, 2, 0), fr["observation.images.color"])
             hm = dump[f"{i}|observation.heightmap"]
-            assert hm.dtype == np.float32 and hm.shape == (1, 320, 160)
-            np.testing.assert_array_equal(hm[0], fr["observation.heightmap"][..., 0])  # mm, bit-exact
+            assert hm.dtype == np.float32 and hm.shape == (320, 160)
+            np.testing.assert_array_equal(hm, fr["observation.heightmap"])  # mm, bit-exact
             for key in ("action", F.FEATURE_GT_POSES, F.FEATURE_GT_SIZES, F.FEATURE_GT_MASK, F.FEATURE_GT_IDS,
-                        F.FEATURE_REWARD, F.FEATURE_DONE, F.FEATURE_SUCCESS):
+                        F.FEATURE_REWARD, F.FEATURE_DONE, F.FEATURE_SUCCESS, "observation.state"):
                 np.testing.assert_array_equal(dump[f"{i}|{key}"].reshape(-1), np.asarray(fr[key]).reshape(-1).astype(dump[f"{i}|{key}"].dtype), err_msg=key)
         # frame layout: the last frame of each episode is the final observation
         done = [bool(dump[f"{i}|next.done"]) for i in range(meta["frames"])]
@@ -127,7 +129,7 @@ def test_dataloader_and_episode_metadata(recorded):
     ds = LeRobotDataset("local/block-insertion", root=root)
     batches = list(torch.utils.data.DataLoader(ds, batch_size=2, num_workers=0))
     assert sum(b["action"].shape[0] for b in batches) == len(ds)
-    assert batches[0]["observation.heightmap"].shape[1:] == (1, 320, 160)
+    assert batches[0]["observation.heightmap"].shape[1:] == (320, 160)
     ep = ds.meta.episodes[0]
     assert ep["ravens/source"] == "oracle" and ep["ravens/split"] == "train" and ep["ravens/success"]
     assert ep["ravens/total_reward"] > 0.99
@@ -257,3 +259,33 @@ def test_cli_card_and_push_stub(recorded, tmp_path, monkeypatch):
     assert "block-insertion-translation" in card_call["text"]
     with pytest.raises(Exception, match="Hub id"):
         push.push_dataset(root, "local/x")
+
+
+def test_episodes_of_different_lengths_keep_stats_consistent(tmp_path):
+    """2-frame and 4-frame episodes in one dataset: the 2-D height map's stats aggregate."""
+    from lerobot_transporter.datasets.writer import DemoWriter, EpisodeMeta
+
+    feats = F.build_features(max_objects=2)
+    rng = np.random.default_rng(0)
+
+    def frame(done):
+        info = {"object_poses": np.zeros((2, 7)), "object_sizes": np.zeros((2, 3)),
+                "object_mask": np.zeros(2, bool), "object_ids": -np.ones(2, int), "is_success": done}
+        obs = {"pixels": {"color": rng.integers(0, 255, (320, 160, 3), dtype=np.uint8)},
+               "heightmap": (rng.random((320, 160)) * 40).astype(np.float32),
+               "agent_pos": np.array([0.5, 0, 0.3, 0, 0, 0, 1], np.float32)}
+        return obs, info
+
+    w = DemoWriter.open(tmp_path / "ds", "local/mixed", feats, identity={"task": "synthetic"})
+    for seed, steps in ((0, 1), (2, 3), (4, 1)):
+        obs_infos = [frame(t == steps) for t in range(steps + 1)]
+        frames = F.episode_frames([o for o, _ in obs_infos], [np.r_[0.5, 0, 0, 0, 0, 0, 1, 0.5, 0, 0, 0, 0, 0, 1].astype(np.float32)] * steps,
+                                  [0.0] * steps, [i for _, i in obs_infos], "synthetic", max_objects=2)
+        w.add_episode(frames, EpisodeMeta(seed=seed, split="train", total_reward=1.0, success=True))
+        w.commit()
+    w.close()
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    ds = LeRobotDataset("local/mixed", root=tmp_path / "ds")
+    assert ds.meta.total_episodes == 3 and ds.meta.total_frames == 2 + 4 + 2
+    assert ds[3]["observation.heightmap"].shape == (320, 160)

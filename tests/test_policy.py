@@ -359,3 +359,17 @@ def test_policy_imports_no_simulator():
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-2000:]
+
+
+def test_final_observation_frames_carry_no_loss():
+    """Frames flagged next.done (the final observation of an episode) are skipped."""
+    torch.manual_seed(0)
+    cfg = tiny_config(augment=False)
+    policy = TransporterPolicy(cfg)
+    batch = random_batch(cfg, 3)
+    loss_all, _ = policy.forward({**batch, "next.done": torch.tensor([[False], [False], [False]])})
+    per, _ = policy.forward({**batch, "next.done": torch.tensor([[False], [False], [False]])}, reduction="none")
+    loss_two, info = policy.forward({**batch, "next.done": torch.tensor([[False], [True], [False]])})
+    assert info["action_frames"] == 2.0
+    assert torch.allclose(loss_two, (per[0] + per[2]) / 2, rtol=1e-5)
+    assert not torch.allclose(loss_two, loss_all)

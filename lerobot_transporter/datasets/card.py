@@ -19,7 +19,7 @@ BIBTEX = """@inproceedings{zeng2020transporter,
 
 UNITS = {
     "observation.images.color": "fused top-down colour map, uint8 RGB, lossless PNG; row along +y, col along +x, 3.125 mm/pixel",
-    "observation.heightmap": "height above the table, float32 **millimetres**, lossless depth image (TIFF)",
+    "observation.heightmap": "height above the table, float32 **millimetres**, (320, 160) array, exact",
     "action": "pick position (m) + quaternion xyzw, place position (m) + quaternion xyzw, world frame",
     "next.reward": "reward returned by the step taken from this frame (0 on the final frame)",
     "next.done": "True on the episode's final frame (the final observation, no action taken from it)",

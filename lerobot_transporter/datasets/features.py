@@ -85,12 +85,12 @@ def build_features(max_objects: int, include_cameras: bool = False) -> dict[str,
     h, w = HEIGHTMAP_SHAPE
     feats: dict[str, dict[str, Any]] = {
         FEATURE_COLOR: {"dtype": "image", "shape": (h, w, 3), "names": list(IMAGE_NAMES)},
-        FEATURE_HEIGHTMAP: {
-            "dtype": "image",
-            "shape": (h, w, 1),
-            "names": list(IMAGE_NAMES),
-            "info": dict(DEPTH_INFO),
-        },
+        # A plain float32 array, not a depth image: LeRobot's generic policies (ACT, ...)
+        # feed every VISUAL feature to an RGB backbone and fail on one channel, while a
+        # STATE array they ignore. Exact round trip; stats stay consistent because every
+        # episode has at least 2 frames (see writer.MIN_FRAMES).
+        FEATURE_HEIGHTMAP: {"dtype": "float32", "shape": (h, w), "names": ["rows", "cols"]},
+        schema.FEATURE_STATE: {"dtype": "float32", "shape": (schema.STATE_DIM,), "names": list(schema.STATE_NAMES)},
         FEATURE_ACTION: {"dtype": "float32", "shape": (ACTION_DIM,), "names": list(ACTION_NAMES)},
         FEATURE_REWARD: {"dtype": "float32", "shape": (1,), "names": None},
         FEATURE_DONE: {"dtype": "bool", "shape": (1,), "names": None},
@@ -192,9 +192,8 @@ def observation_features(obs: dict, include_cameras: bool = False) -> dict[str, 
     """An env observation -> the observation features of one frame (exact values, no copy loss)."""
     out = {
         FEATURE_COLOR: np.ascontiguousarray(obs[schema.OBS_PIXELS][schema.OBS_COLOR], dtype=np.uint8),
-        FEATURE_HEIGHTMAP: np.ascontiguousarray(
-            np.asarray(obs[schema.OBS_HEIGHTMAP], dtype=np.float32)[..., None]
-        ),
+        FEATURE_HEIGHTMAP: np.ascontiguousarray(np.asarray(obs[schema.OBS_HEIGHTMAP], dtype=np.float32)),
+        schema.FEATURE_STATE: np.asarray(obs[schema.OBS_AGENT_POS], dtype=np.float32).reshape(schema.STATE_DIM).copy(),
     }
     if include_cameras:
         for cam in CAMERA_NAMES:

@@ -66,6 +66,12 @@ class RecordingRefused(Exception):
     """A dataset root that cannot be written as asked (message says why and what to do)."""
 
 
+
+#: Fewest frames an episode may have. LeRobot 0.6.1 computes per-episode stats of a
+#: 1-frame episode with other shapes and dtypes than of longer ones (bool/int min/max, 2-D
+#: arrays such as the height map), which breaks stats aggregation and merging.
+MIN_FRAMES = 2
+
 @dataclass
 class EpisodeMeta:
     """Per-episode metadata stored in the ``ravens/*`` columns of ``meta/episodes``."""
@@ -352,9 +358,10 @@ class DemoWriter:
     # ---------------------------------------------------------------- write
     def add_episode(self, frames: list[dict], meta: EpisodeMeta) -> None:
         """Buffer one episode (a list of LeRobot frames, ``task`` included); ``commit`` writes it."""
-        if len(frames) < 2:
+        if len(frames) < MIN_FRAMES:
             raise ValueError(
-                f"an episode needs at least 2 frames (one action and the final observation), got {len(frames)}"
+                f"an episode needs at least {MIN_FRAMES} frames (one action and the final observation), "
+                f"got {len(frames)}"
             )
         self._pending.append((frames, meta))
         self.pending_bytes += sum(

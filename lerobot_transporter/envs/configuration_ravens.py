@@ -21,6 +21,7 @@ def _features() -> dict[str, PolicyFeature]:
         schema.FEATURE_ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(schema.ACTION_DIM,)),
         "pixels/color": PolicyFeature(type=FeatureType.VISUAL, shape=(*schema.HEIGHTMAP_SHAPE, 3)),
         schema.OBS_HEIGHTMAP: PolicyFeature(type=FeatureType.STATE, shape=schema.HEIGHTMAP_SHAPE),
+        schema.OBS_AGENT_POS: PolicyFeature(type=FeatureType.STATE, shape=(schema.STATE_DIM,)),
     }
 
 
@@ -29,6 +30,7 @@ def _features_map() -> dict[str, str]:
         schema.FEATURE_ACTION: schema.FEATURE_ACTION,
         "pixels/color": schema.FEATURE_COLOR,
         schema.OBS_HEIGHTMAP: schema.FEATURE_HEIGHTMAP,
+        schema.OBS_AGENT_POS: schema.FEATURE_STATE,
     }
 
 

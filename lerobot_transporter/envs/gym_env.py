@@ -1,7 +1,8 @@
 """``RavensEnv``: a Ravens task as a gymnasium env that LeRobot's env loop runs.
 
 Observation and action follow ``lerobot_transporter.schema`` (see its docstring):
-``{"pixels": {"color": uint8 (320,160,3)}, "heightmap": float32 (320,160) mm}`` and a
+``{"pixels": {"color": uint8 (320,160,3)}, "heightmap": float32 (320,160) mm,
+"agent_pos": float32 (7,)}`` and a
 float32 action of 14 numbers (pick pose, place pose). One ``step`` is one motion primitive
 (pick-and-place, or push for sweeping) followed by settling.
 
@@ -93,7 +94,10 @@ class RavensEnv(gym.Env):
         self.task_description = self.ravens_task.description
 
         pixels = {"color": spaces.Box(0, 255, (*HEIGHTMAP_SHAPE, 3), np.uint8)}
-        obs = {"heightmap": spaces.Box(0.0, np.inf, HEIGHTMAP_SHAPE, np.float32)}
+        obs = {
+            schema.OBS_HEIGHTMAP: spaces.Box(0.0, np.inf, HEIGHTMAP_SHAPE, np.float32),
+            schema.OBS_AGENT_POS: spaces.Box(-np.inf, np.inf, (schema.STATE_DIM,), np.float32),
+        }
         if self.include_cameras:
             for cam in CAMERA_NAMES:
                 pixels[schema.camera_color_key(cam)] = spaces.Box(0, 255, (*CAMERA_IMAGE_SHAPE, 3), np.uint8)
@@ -205,7 +209,9 @@ class RavensEnv(gym.Env):
         else:
             color, height = cameras.render_orthographic_maps(client, BOUNDS, PIXEL_SIZE)[:2]
         obs: dict[str, Any] = {"pixels": {"color": np.ascontiguousarray(color, dtype=np.uint8)}}
-        obs["heightmap"] = height_to_obs(height)
+        obs[schema.OBS_HEIGHTMAP] = height_to_obs(height)
+        tip_pos, tip_quat = self.robot.tip_pose()
+        obs[schema.OBS_AGENT_POS] = np.concatenate([tip_pos, tip_quat]).astype(np.float32)
         if self.include_cameras:
             for cam, (rgb, depth) in zip(CAMERA_NAMES, raw):
                 obs["pixels"][schema.camera_color_key(cam)] = rgb

@@ -29,6 +29,8 @@ class TransporterConfig(PreTrainedConfig):
             ``height_unit`` above the table.
         height_unit: unit of the height map as delivered by the dataset / env: "mm" (the
             project's schema) or "m". Converted to metres inside the policy.
+        done_key: batch key flagging an episode's final observation (no action was taken
+            from it; such frames get no loss). Empty string: train on every frame.
         bounds: workspace (x_min, x_max, y_min, y_max, z_min, z_max) [m]; pixel (row, col)
             maps to x = x_min + col * pixel_size, y = y_min + row * pixel_size.
         pixel_size: side of one height-map pixel [m]; with ``bounds`` it fixes the image size
@@ -60,6 +62,7 @@ class TransporterConfig(PreTrainedConfig):
     color_key: str = "observation.images.color"
     height_key: str = "observation.heightmap"
     height_unit: str = "mm"
+    done_key: str = "next.done"
     bounds: tuple[float, float, float, float, float, float] = (0.25, 0.75, -0.5, 0.5, 0.0, 0.28)
     pixel_size: float = 0.003125
 

@@ -106,14 +106,38 @@ class TransporterPolicy(PreTrainedPolicy):
     def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
         raw, _ = self.inputs(batch)
         p0, p1, rot = self.labels(batch[ACTION_KEY], raw.shape[0])
+        # Frames flagged ``next.done`` are an episode's final observation: no action was
+        # taken from them (Ravens never trains on them), so they are left out of the loss
+        # and of the computation.
+        keep = self._action_frames(batch, raw.shape[0], raw.device)
+        n_keep = int(keep.sum())
+        if n_keep == 0:
+            zero = sum(p.sum() for p in self.parameters()) * 0.0
+            info = {"loss_pick": 0.0, "loss_place": 0.0, "action_frames": 0.0}
+            return (torch.zeros(raw.shape[0], device=raw.device) if reduction == "none" else zero), info
+        if n_keep < raw.shape[0]:
+            raw, p0, p1, rot = raw[keep], p0[keep], p1[keep], rot[keep]
         if self.training and self.config.augment:
             raw, p0, p1 = self.augment(raw, p0, p1)
         loss_pick, loss_place = self.losses(raw, p0, p1, rot)
         per_sample = loss_pick + loss_place
-        info = {"loss_pick": float(loss_pick.detach().mean()), "loss_place": float(loss_place.detach().mean())}
+        info = {
+            "loss_pick": float(loss_pick.detach().mean()),
+            "loss_place": float(loss_place.detach().mean()),
+            "action_frames": float(n_keep),
+        }
         if reduction == "none":
-            return per_sample, info
+            out = torch.zeros(keep.shape[0], dtype=per_sample.dtype, device=per_sample.device)
+            out[keep] = per_sample
+            return out, info
         return per_sample.mean(), info
+
+    def _action_frames(self, batch: dict[str, Tensor], batch_size: int, device) -> Tensor:
+        """Bool (B,): True for frames whose action was executed, False for final observations."""
+        done = batch.get(self.config.done_key) if self.config.done_key else None
+        if done is None:
+            return torch.ones(batch_size, dtype=torch.bool, device=device)
+        return ~done.reshape(-1).to(device=device, dtype=torch.bool)
 
     def augment(self, raw: Tensor, p0: Tensor, p1: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """Random SE(2) transform of images and label pixels (torch's global RNG)."""
