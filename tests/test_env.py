@@ -7,21 +7,9 @@ import pytest
 import lerobot_transporter.envs  # noqa: F401  (registers ravens/<task>)
 from lerobot_transporter.envs import TASKS, gym_id
 from lerobot_transporter.schema import InvalidActionError
+from _helpers import run_oracle
 
 BLOCK_TASKS = ["block-insertion", "block-insertion-translation", "block-insertion-sixdof"]
-
-
-def run_oracle(env, seed):
-    obs, info = env.reset(seed=seed)
-    total, steps = 0.0, 0
-    terminated = truncated = False
-    while not (terminated or truncated):
-        action = env.unwrapped.oracle_action()
-        assert action is not None
-        obs, reward, terminated, truncated, info = env.step(action)
-        total += reward
-        steps += 1
-    return total, steps, info
 
 
 @pytest.mark.parametrize("task", BLOCK_TASKS)

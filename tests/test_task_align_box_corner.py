@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import lerobot_transporter.envs  # noqa: F401  (registers ravens/<task>)
+from _helpers import SceneEnv, run_oracle, scene_state
 from lerobot_transporter import geometry as g
 from lerobot_transporter.envs.tasks.align_box_corner import (
     AlignBoxCorner,
@@ -17,34 +18,9 @@ from lerobot_transporter.envs.tasks.align_box_corner import (
 TASK = "ravens/align-box-corner"
 
 
-class SceneEnv:
-    """The task's scene in a bare World (no robot): what a task needs of the env."""
-
-    def __init__(self):
-        from lerobot_transporter.envs.world import World
-
-        self.world = World()
-        self.task = AlignBoxCorner()
-
-    def render_oracle(self):
-        from lerobot_transporter.envs.cameras import render_orthographic_maps
-        from lerobot_transporter.envs.tasks.base import TASK_BOUNDS
-        from lerobot_transporter.schema import PIXEL_SIZE
-
-        return render_orthographic_maps(self.world.client, TASK_BOUNDS, PIXEL_SIZE, segmentation=True)
-
-    def reset(self, seed):
-        self.rng = np.random.default_rng(seed)
-        self.oracle_rng = np.random.default_rng([seed, 1])
-        self.world.reset()
-        self.task.reset(self)
-        self.world.settle()
-        return self
-
-
 @pytest.fixture(scope="module")
 def scene():
-    env = SceneEnv()
+    env = SceneEnv(AlignBoxCorner)
     yield env
     env.world.close()
 
@@ -124,48 +100,21 @@ def test_reward_any_of_the_four_targets(scene):
 # ------------------------------------------------------------------------------ env
 
 
-def _scene_state(env):
-    info = env.unwrapped.object_state()
-    return info["object_poses"][info["object_mask"]], info["object_sizes"][info["object_mask"]]
-
-
 def test_same_seed_same_scene():
     env = gym.make(TASK, heightmap_source="orthographic")
     try:
         env.reset(seed=3)
-        a = _scene_state(env)
+        a = scene_state(env)
         env.reset(seed=4)
-        b = _scene_state(env)
+        b = scene_state(env)
         env.reset(seed=3)
-        c = _scene_state(env)
+        c = scene_state(env)
     finally:
         env.close()
     np.testing.assert_array_equal(a[0], c[0])
     np.testing.assert_array_equal(a[1], c[1])
     assert not np.array_equal(a[1], b[1])  # a new box size
 
-
-def run_oracle(env, seed):
-    env.reset(seed=seed)
-    total, steps, terminated, truncated = 0.0, 0, False, False
-    while not (terminated or truncated):
-        action = env.unwrapped.oracle_action()
-        assert action is not None, f"seed {seed}: the oracle gave up after {steps} steps"
-        _, reward, terminated, truncated, info = env.step(action)
-        total += reward
-        steps += 1
-    return total, steps, info
-
-
-def test_oracle_few_seeds():
-    env = gym.make(TASK, heightmap_source="orthographic")
-    try:
-        for seed in (1, 3):
-            total, steps, info = run_oracle(env, seed)
-            assert total == pytest.approx(1.0, abs=1e-6) and info["is_success"], f"seed {seed}"
-            assert steps <= AlignBoxCorner.max_steps
-    finally:
-        env.close()
 
 
 @pytest.mark.slow

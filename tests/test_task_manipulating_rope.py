@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import lerobot_transporter.envs  # noqa: F401  (registers ravens/<task>)
+from _helpers import run_oracle
 from lerobot_transporter import geometry as g
 from lerobot_transporter.envs.tasks.base import Goal
 from lerobot_transporter.envs.tasks.manipulating_rope import (
@@ -113,23 +114,10 @@ def test_same_seed_same_scene_and_rope_is_connected():
         env.close()
 
 
-def _run_oracle(env, seed):
-    obs, info = env.reset(seed=seed)
-    total, steps, done = 0.0, 0, False
-    while not done:
-        action = env.unwrapped.oracle_action()
-        assert action is not None, f"seed {seed}: oracle gave up after {steps} steps"
-        obs, reward, terminated, truncated, info = env.step(action)
-        total += reward
-        steps += 1
-        done = terminated or truncated
-    return total, steps, info
-
-
 def test_oracle_connects_the_square_one_seed():
     env = gym.make(TASK, heightmap_source="orthographic")
     try:
-        total, steps, info = _run_oracle(env, 0)
+        total, steps, info = run_oracle(env, 0)
         assert total == pytest.approx(1.0, abs=1e-6) and info["is_success"], f"total {total} after {steps} steps"
     finally:
         env.close()
@@ -141,7 +129,7 @@ def test_oracle_connects_the_square():
     try:
         for seed in (1, 2, 3, 4):
             t = time.time()
-            total, steps, info = _run_oracle(env, seed)
+            total, steps, info = run_oracle(env, seed)
             assert total == pytest.approx(1.0, abs=1e-6), f"seed {seed}: total {total} after {steps} steps"
             print(f"manipulating-rope seed {seed}: {steps} steps, {time.time() - t:.1f} s")
     finally:

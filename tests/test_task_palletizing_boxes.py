@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import lerobot_transporter.envs  # noqa: F401  (registers ravens/<task>)
+from _helpers import run_oracle
 from lerobot_transporter import geometry as g
 from lerobot_transporter.envs.tasks.base import Goal, object_points
 from lerobot_transporter.envs.tasks.palletizing_boxes import (
@@ -115,19 +116,6 @@ def test_zone_reward_on_constructed_states():
     assert task.done() and task.total_reward == pytest.approx(1.0)
 
 
-def _run_oracle(env, seed):
-    obs, info = env.reset(seed=seed)
-    total, steps, done = 0.0, 0, False
-    while not done:
-        action = env.unwrapped.oracle_action()
-        assert action is not None, f"seed {seed}: oracle gave up after {steps} steps"
-        obs, reward, terminated, truncated, info = env.step(action)
-        total += reward
-        steps += 1
-        done = terminated or truncated
-    return total, steps, info
-
-
 def test_same_seed_same_scene_and_spawning():
     env = gym.make(TASK, heightmap_source="orthographic")
     try:
@@ -152,7 +140,7 @@ def test_oracle_stacks_all_boxes():
     try:
         for seed in (0, 1, 2):
             t = time.time()
-            total, steps, info = _run_oracle(env, seed)
+            total, steps, info = run_oracle(env, seed)
             assert total == pytest.approx(1.0, abs=1e-6), f"seed {seed}: total {total} after {steps} steps"
             assert info["is_success"] and steps <= PalletizingBoxes.max_steps
             print(f"palletizing-boxes seed {seed}: {steps} steps, {time.time() - t:.1f} s")

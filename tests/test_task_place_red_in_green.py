@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import lerobot_transporter.envs  # noqa: F401  (registers ravens/<task>)
+from _helpers import SceneEnv, run_oracle, scene_state
 from lerobot_transporter import geometry as g
 from lerobot_transporter.envs.assets import bowl, meshes
 from lerobot_transporter.envs.tasks.place_red_in_green import N_DISTRACTORS, PlaceRedInGreen
@@ -14,34 +15,9 @@ from lerobot_transporter.envs.tasks.place_red_in_green import N_DISTRACTORS, Pla
 TASK = "ravens/place-red-in-green"
 
 
-class SceneEnv:
-    """The task's scene in a bare World (no robot): what a task needs of the env."""
-
-    def __init__(self):
-        from lerobot_transporter.envs.world import World
-
-        self.world = World()
-        self.task = PlaceRedInGreen()
-
-    def render_oracle(self):
-        from lerobot_transporter.envs.cameras import render_orthographic_maps
-        from lerobot_transporter.envs.tasks.base import TASK_BOUNDS
-        from lerobot_transporter.schema import PIXEL_SIZE
-
-        return render_orthographic_maps(self.world.client, TASK_BOUNDS, PIXEL_SIZE, segmentation=True)
-
-    def reset(self, seed):
-        self.rng = np.random.default_rng(seed)
-        self.oracle_rng = np.random.default_rng([seed, 1])
-        self.world.reset()
-        self.task.reset(self)
-        self.world.settle()
-        return self
-
-
 @pytest.fixture(scope="module")
 def scene():
-    env = SceneEnv()
+    env = SceneEnv(PlaceRedInGreen)
     yield env
     env.world.close()
 
@@ -172,37 +148,20 @@ def test_distractor_bowls_are_not_targets(scene):
 # ------------------------------------------------------------------------------ env
 
 
-def _scene_state(env):
-    info = env.unwrapped.object_state()
-    return info["object_poses"][info["object_mask"]], info["object_sizes"][info["object_mask"]]
-
-
 def test_same_seed_same_scene():
     env = gym.make(TASK, heightmap_source="orthographic")
     try:
         env.reset(seed=7)
-        a = _scene_state(env)
+        a = scene_state(env)
         env.reset(seed=8)
-        b = _scene_state(env)
+        b = scene_state(env)
         env.reset(seed=7)
-        c = _scene_state(env)
+        c = scene_state(env)
     finally:
         env.close()
     np.testing.assert_array_equal(a[0], c[0])
     np.testing.assert_array_equal(a[1], c[1])
     assert a[0].shape != b[0].shape or not np.array_equal(a[0], b[0])
-
-
-def run_oracle(env, seed):
-    env.reset(seed=seed)
-    total, steps, terminated, truncated = 0.0, 0, False, False
-    while not (terminated or truncated):
-        action = env.unwrapped.oracle_action()
-        assert action is not None, f"seed {seed}: the oracle gave up after {steps} steps"
-        _, reward, terminated, truncated, info = env.step(action)
-        total += reward
-        steps += 1
-    return total, steps, info
 
 
 def test_oracle_one_seed():

@@ -1,0 +1,53 @@
+"""Helpers shared by the task tests: a robot-free scene env and an oracle rollout."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class SceneEnv:
+    """A task's scene in a bare World (no robot): exactly what a task needs of the env."""
+
+    def __init__(self, task_cls, **task_kwargs):
+        from lerobot_transporter.envs.world import World
+
+        self.world = World()
+        self.task = task_cls(**task_kwargs)
+
+    def render_oracle(self):
+        from lerobot_transporter.envs.cameras import render_orthographic_maps
+        from lerobot_transporter.envs.tasks.base import TASK_BOUNDS
+        from lerobot_transporter.schema import PIXEL_SIZE
+
+        return render_orthographic_maps(self.world.client, TASK_BOUNDS, PIXEL_SIZE, segmentation=True)
+
+    def reset(self, seed):
+        self.rng = np.random.default_rng(seed)
+        self.oracle_rng = np.random.default_rng([seed, 1])
+        self.world.reset()
+        self.task.reset(self)
+        self.world.settle()
+        return self
+
+
+def run_oracle(env, seed):
+    """Reset ``env`` (a gymnasium env) with ``seed`` and run the oracle to the end.
+
+    Returns (total reward, steps, last info); fails if the oracle gives up early.
+    """
+    _, info = env.reset(seed=seed)
+    total, steps, done = 0.0, 0, False
+    while not done:
+        action = env.unwrapped.oracle_action()
+        assert action is not None, f"seed {seed}: the oracle gave up after {steps} steps"
+        _, reward, terminated, truncated, info = env.step(action)
+        total += reward
+        steps += 1
+        done = terminated or truncated
+    return total, steps, info
+
+
+def scene_state(env):
+    """(poses, sizes) of the real objects in a gymnasium Ravens env's ground-truth state."""
+    info = env.unwrapped.object_state()
+    return info["object_poses"][info["object_mask"]], info["object_sizes"][info["object_mask"]]

@@ -1,0 +1,360 @@
+"""TransporterPolicy with the SE(3) place head (``place_head="se3"``): labels round-trip and
+stay consistent under the SE(2) augmentation, head shapes and gradient flow, correlation
+paths, overfitting one synthetic 6DoF demo, save/load, and lerobot-train / lerobot-eval on a
+recorded block-insertion-sixdof dataset. Tiny configs (12.5 mm pixels, narrow FCNs)."""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+
+import numpy as np
+import pytest
+import torch
+
+from lerobot_transporter import geometry as geo
+from lerobot_transporter.policy import TransporterConfig
+from lerobot_transporter.policy.labels import (
+    action_to_labels,
+    image_transform_matrix,
+    se3_labels,
+    se3_labels_to_action,
+    transform_pixels,
+    transform_yaw,
+    warp_nearest,
+)
+from lerobot_transporter.policy.modeling_transporter import TransporterPolicy
+from lerobot_transporter.policy.networks import SE3_DOFS, correlate_reference, correlate_window
+
+torch.set_num_threads(1)
+
+BOUNDS = [[0.25, 0.75], [-0.5, 0.5], [0.0, 0.28]]
+
+
+def tiny_config(**kw) -> TransporterConfig:
+    """80 x 40 images (12.5 mm pixels), 16 px crop, 12 bins, FCN widths / 16, SE(3) head."""
+    args = dict(pixel_size=0.0125, crop_size=16, n_rotations=12, width_divisor=16, augment=False, device="cpu",
+                place_head="se3")
+    args.update(kw)
+    return TransporterConfig(**args)
+
+
+def pose_action(p0, yaw0, p1, z1, roll, pitch, yaw_rel, ps, z0=0.01) -> torch.Tensor:
+    """Pick pixel + pick yaw, place pixel + z and the place orientation G = Rz(yaw_rel) Ry(pitch)
+    Rx(roll) relative to the pick (R_place = G R_pick) -> 14-number action (float64)."""
+    q0 = geo.quat_from_yaw(yaw0)
+    q1 = geo.quat_multiply(geo.quat_from_euler(roll, pitch, yaw_rel), q0)
+    xyz0 = [0.25 + p0[1] * ps, -0.5 + p0[0] * ps, z0]
+    xyz1 = [0.25 + p1[1] * ps, -0.5 + p1[0] * ps, z1]
+    return torch.tensor(xyz0 + list(q0) + xyz1 + list(q1), dtype=torch.float64)
+
+
+def random_actions(n, ps, shape, rng, on_bins=None):
+    acts = []
+    for _ in range(n):
+        p0 = (int(rng.integers(4, shape[0] - 4)), int(rng.integers(4, shape[1] - 4)))
+        p1 = (int(rng.integers(4, shape[0] - 4)), int(rng.integers(4, shape[1] - 4)))
+        yaw_rel = rng.uniform(-math.pi, math.pi)
+        if on_bins:
+            yaw_rel = -int(rng.integers(0, on_bins)) * 2 * math.pi / on_bins
+        roll, pitch = rng.uniform(-math.pi / 4, math.pi / 4, 2)
+        acts.append(pose_action(p0, rng.uniform(-math.pi, math.pi), p1, rng.uniform(0.05, 0.15), roll, pitch,
+                                yaw_rel, ps))
+    return torch.stack(acts)
+
+
+def quat_dist(a, b) -> float:
+    return max(geo.quat_angle(a[i].tolist(), b[i].tolist()) for i in range(a.shape[0]))
+
+
+def relative_place_quats(action) -> torch.Tensor:
+    """G = R_place R_pick^-1 of each action, (B, 4)."""
+    return torch.tensor(np.stack([geo.quat_multiply(a[10:14].tolist(), geo.quat_inverse(a[3:7].tolist()))
+                                  for a in action]))
+
+
+# --------------------------------------------------------------------------------------
+# Labels
+# --------------------------------------------------------------------------------------
+
+
+def test_se3_labels_round_trip_exact():
+    """pose -> labels -> pose is exact (1e-5) when the pixels and the yaw sit on the grid."""
+    rng = np.random.default_rng(0)
+    ps, shape, n = 0.003125, (320, 160), 36
+    action = random_actions(64, ps, shape, rng, on_bins=n)
+    p0, p1, _ = action_to_labels(action, BOUNDS, ps, shape, n)
+    t = se3_labels(action, n)
+    assert t["bin"].dtype == torch.long and all(t[k].shape == (64,) for k in ("z", "roll", "pitch", "theta"))
+    height = torch.full((64, *shape), 0.01, dtype=torch.float64)
+    out = se3_labels_to_action(p0, p1, t["bin"], t["z"], t["roll"], t["pitch"], height, BOUNDS, ps, n).double()
+    assert (out[:, [0, 1, 7, 8, 9]] - action[:, [0, 1, 7, 8, 9]]).abs().max() < 1e-5
+    assert torch.allclose(out[:, 3:7], torch.tensor([0.0, 0, 0, 1], dtype=torch.float64).expand(64, 4))
+    assert quat_dist(out[:, 10:14], relative_place_quats(action)) < 1e-5
+    # the decomposition itself: G = Rz(-theta) Ry(pitch) Rx(roll)
+    for i in range(8):
+        q = geo.quat_from_euler(float(t["roll"][i]), float(t["pitch"][i]), -float(t["theta"][i]))
+        assert geo.quat_angle(q, relative_place_quats(action[i:i + 1])[0].tolist()) < 1e-6
+
+
+def test_se3_labels_pure_yaw_match_se2_bins():
+    """Without tilt, the SE(3) bin equals the SE(2) label (yaw_pick - yaw_place) and roll =
+    pitch = 0; the oracle's identity pick makes G the place orientation itself."""
+    rng = np.random.default_rng(1)
+    ps, shape, n = 0.003125, (320, 160), 36
+    acts = []
+    for _ in range(32):
+        acts.append(pose_action((50, 50), rng.uniform(-3, 3), (100, 90), 0.1, 0.0, 0.0, rng.uniform(-3, 3), ps))
+    action = torch.stack(acts)
+    _, _, rot = action_to_labels(action, BOUNDS, ps, shape, n)
+    t = se3_labels(action, n)
+    assert torch.equal(t["bin"], rot)
+    assert t["roll"].abs().max() < 1e-9 and t["pitch"].abs().max() < 1e-9
+
+
+def test_se3_labels_follow_the_se2_augmentation():
+    """Augment image + labels with an SE(2) transform, decode the labels: the result is the
+    augmented 6DoF pose (pick and place rotated by Rz(a) about the image-centre axis)."""
+    rng = np.random.default_rng(2)
+    ps, shape, n = 0.0125, (80, 40), 12
+    H, W = shape
+    for trial in range(10):
+        action = random_actions(1, ps, shape, rng)
+        a = float(rng.uniform(-math.pi, math.pi))
+        trans = torch.tensor([[float(rng.normal(0, 3)), float(rng.normal(0, 3))]], dtype=torch.float64)
+        pivot = torch.tensor([[W / 2.0, H / 2.0]], dtype=torch.float64)
+        m = image_transform_matrix(torch.tensor([a], dtype=torch.float64), trans, pivot)
+        assert transform_yaw(m).item() == pytest.approx(a)
+        p0, p1, _ = action_to_labels(action, BOUNDS, ps, shape, n)
+        exact0, q0 = transform_pixels(p0, m)
+        exact1, q1 = transform_pixels(p1, m)
+        if not all(0 <= float(e[0, 0]) < H and 0 <= float(e[0, 1]) < W for e in (exact0, exact1)):
+            continue
+        # image and label pixels move together (a marker at the place pixel stays under the label)
+        img = torch.zeros(1, 1, H, W)
+        img[0, 0, p1[0, 0], p1[0, 1]] = 1.0
+        warped = warp_nearest(img, m)
+        r, c = q1[0].clamp(torch.tensor(0), torch.tensor([H - 1, W - 1]))
+        assert warped[0, 0, r - 1:r + 2, c - 1:c + 2].sum() >= 1.0
+        t = se3_labels(action, n, aug_yaw=transform_yaw(m))
+        # the augmented 6DoF pose: world rotation Rz(a) of both poses
+        rz = geo.quat_from_yaw(a)
+        g_aug = geo.quat_multiply(geo.quat_multiply(rz, relative_place_quats(action)[0].tolist()),
+                                  geo.quat_inverse(rz))
+        dec = geo.quat_from_euler(float(t["roll"][0]), float(t["pitch"][0]), -float(t["theta"][0]))
+        assert geo.quat_angle(dec, g_aug) < 1e-6
+        assert t["z"][0].item() == pytest.approx(action[0, 9].item())  # the rotation is about z
+        # the quantised decoding through the action is within half a bin of it
+        height = torch.zeros(1, H, W, dtype=torch.float64)
+        out = se3_labels_to_action(q0, q1, t["bin"], t["z"], t["roll"], t["pitch"], height, BOUNDS, ps, n)
+        assert geo.quat_angle(out[0, 10:14].double().tolist(), g_aug) <= math.pi / n + 1e-5
+        xy1 = torch.tensor([0.25 + exact1[0, 1] * ps, -0.5 + exact1[0, 0] * ps])
+        assert (out[0, 7:9].double() - xy1).abs().max() <= ps / 2 + 1e-6
+
+
+# --------------------------------------------------------------------------------------
+# Head
+# --------------------------------------------------------------------------------------
+
+
+def random_batch(cfg: TransporterConfig, B: int, seed: int = 0) -> dict:
+    g = torch.Generator().manual_seed(seed)
+    H, W = cfg.image_shape
+    rng = np.random.default_rng(seed)
+    return {
+        "observation.images.color": torch.rand(B, 3, H, W, generator=g),
+        "observation.heightmap": torch.rand(B, 1, H, W, generator=g) * 30.0,
+        "action": random_actions(B, cfg.pixel_size, (H, W), rng).float(),
+    }
+
+
+def test_config_validation():
+    assert TransporterConfig(device="cpu").place_head == "se2"
+    with pytest.raises(ValueError, match="place_head"):
+        TransporterConfig(device="cpu", place_head="se4")
+    with pytest.raises(ValueError, match="se3_channels"):
+        TransporterConfig(device="cpu", se3_channels=25)
+    with pytest.raises(ValueError, match="se3_window"):
+        TransporterConfig(device="cpu", se3_window=6)
+
+
+def test_window_correlation_matches_full_correlation():
+    g = torch.Generator().manual_seed(0)
+    key = torch.randn(2, 4, 30, 26, generator=g)
+    kernel = torch.randn(2, 5, 4, 9, 9, generator=g)
+    full = correlate_reference(key, kernel)  # (2, 5, 22, 18)
+    p1 = torch.tensor([[1, 16], [10, 9]])  # one window crosses the border
+    ks = torch.tensor([[4, 0, 1], [1, 2, 3]])
+    for name in ("reference", "grouped", "fft"):
+        win = correlate_window(key, kernel, p1, ks, 5, name)
+        assert win.shape == (2, 3, 5, 5)
+        for b in range(2):
+            for j in range(3):
+                for dr in range(-2, 3):
+                    for dc in range(-2, 3):
+                        r, c = int(p1[b, 0]) + dr, int(p1[b, 1]) + dc
+                        if 0 <= r < 22 and 0 <= c < 18:
+                            assert abs(win[b, j, dr + 2, dc + 2] - full[b, ks[b, j], r, c]) < 1e-4
+
+
+def test_head_shapes_and_gradient_flow():
+    cfg = tiny_config()
+    torch.manual_seed(0)
+    policy = TransporterPolicy(cfg).train()
+    H, W = cfg.image_shape
+    batch = random_batch(cfg, 2)
+    raw, _ = policy.inputs(batch)
+    p0 = torch.tensor([[10, 5], [60, 30]])
+    key, kernel = policy.transport.features(raw, p0)
+    assert key.shape == (2, 24, H + 16, W + 16) and kernel.shape == (2, 12, 24, 17, 17)
+    assert policy.transport.logits(key, kernel).shape == (2, 12, H, W)
+    preds, valid = policy.transport.regress(key, kernel, torch.tensor([[0, 0], [40, 20]]), torch.tensor([0, 5]))
+    assert set(preds) == set(SE3_DOFS) and all(p.shape == (2, 3, 7, 7) for p in preds.values())
+    assert valid.shape == (2, 3, 7, 7) and int(valid[0].sum()) == 3 * 16 and bool(valid[1].all())
+    loss, info = policy(batch)
+    assert {"loss_pick", "loss_place", "loss_z", "loss_roll", "loss_pitch"} <= set(info)
+    assert loss.item() == pytest.approx(sum(info[f"loss_{k}"] for k in ("pick", "place", *SE3_DOFS)), rel=1e-5)
+    loss.backward()
+    for dof in SE3_DOFS:
+        assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in policy.transport.mlps[dof].parameters())
+    for net in (policy.transport.key, policy.transport.query):
+        # the output bias gets the summed gradient of each output channel; channels 3..23
+        # carry only the regression losses
+        assert (net.head[1].conv3.bias.grad[3:24].abs() > 0).all()
+
+
+def test_fft_and_reference_agree_in_se3_policy():
+    cfg = tiny_config()
+    torch.manual_seed(0)
+    policy = TransporterPolicy(cfg)
+    raw, _ = policy.inputs(random_batch(cfg, 2))
+    p0, p1, rot = torch.tensor([[10, 5], [60, 30]]), torch.tensor([[20, 20], [3, 38]]), torch.tensor([0, 11])
+    with torch.no_grad():
+        key, kernel = policy.transport.features(raw, p0)
+        ref, _ = policy.transport.regress(key, kernel, p1, rot, correlation="reference")
+        fft, _ = policy.transport.regress(key, kernel, p1, rot, correlation="fft")
+        lr, lf = policy.transport.logits(key, kernel, "reference"), policy.transport.logits(key, kernel, "fft")
+    assert (lr - lf).abs().max() <= 1e-4 * lr.abs().max().clamp_min(1.0)
+    for dof in SE3_DOFS:
+        assert (ref[dof] - fft[dof]).abs().max() <= 1e-4 * ref[dof].abs().max().clamp_min(1.0)
+
+
+def test_select_action_returns_a_6dof_pose_and_skips_final_frames():
+    cfg = tiny_config()
+    torch.manual_seed(0)
+    policy = TransporterPolicy(cfg)
+    batch = random_batch(cfg, 3)
+    a = policy.select_action(batch)
+    assert a.shape == (3, 14) and a.dtype == torch.float32
+    assert torch.allclose(a[:, 10:14].norm(dim=1), torch.ones(3), atol=1e-6)
+    assert torch.allclose(a[:, 3:7], torch.tensor([0.0, 0, 0, 1]))
+    policy.train()
+    done = torch.tensor([[False], [True], [False]])
+    per, _ = policy({**batch, "next.done": done}, reduction="none")
+    two, info = policy({**batch, "next.done": done})
+    assert info["action_frames"] == 2.0 and per[1] == 0
+    assert two.item() == pytest.approx(((per[0] + per[2]) / 2).item(), rel=1e-5)
+
+
+# --------------------------------------------------------------------------------------
+# Training
+# --------------------------------------------------------------------------------------
+
+
+def test_tiny_model_overfits_one_6dof_demo():
+    """A tilted, floating place: after a short training on one sample the argmax place, bin and
+    the regressed z (1 cm), roll and pitch (3 deg) match the labels."""
+    cfg = tiny_config(lr=3e-3)
+    torch.manual_seed(0)
+    policy = TransporterPolicy(cfg).train()
+    H, W = cfg.image_shape
+    action = pose_action((20, 12), 0.7, (55, 28), 0.11, math.radians(25), math.radians(-30), -2 * math.pi / 12 * 3,
+                         cfg.pixel_size).float().unsqueeze(0)
+    g = torch.Generator().manual_seed(1)
+    batch = {"observation.images.color": torch.rand(1, 3, H, W, generator=g),
+             "observation.heightmap": torch.rand(1, 1, H, W, generator=g) * 30.0, "action": action}
+    t = se3_labels(action, cfg.n_rotations)
+    opt = cfg.get_optimizer_preset().build(policy.get_optim_params())
+    for _ in range(100):
+        loss, info = policy(batch)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    out = policy.select_action(batch)
+    p0, p1, _ = action_to_labels(action, BOUNDS, cfg.pixel_size, (H, W), cfg.n_rotations)
+    q0, q1, _ = action_to_labels(out, BOUNDS, cfg.pixel_size, (H, W), cfg.n_rotations)
+    assert torch.equal(q0, p0) and torch.equal(q1, p1)
+    got = se3_labels(out, cfg.n_rotations)
+    assert got["bin"].item() == t["bin"].item()
+    assert abs(got["z"].item() - t["z"].item()) < 0.01
+    assert abs(got["roll"].item() - t["roll"].item()) < math.radians(3)
+    assert abs(got["pitch"].item() - t["pitch"].item()) < math.radians(3)
+
+
+def test_save_load_round_trip(tmp_path):
+    cfg = tiny_config()
+    torch.manual_seed(0)
+    policy = TransporterPolicy(cfg)
+    policy.save_pretrained(tmp_path)
+    loaded = TransporterPolicy.from_pretrained(tmp_path)
+    assert loaded.config.place_head == "se3" and loaded.config.se3_channels == 24
+    sd0, sd1 = policy.state_dict(), loaded.state_dict()
+    assert sd0.keys() == sd1.keys() and all(torch.equal(sd0[k], sd1[k]) for k in sd0)
+    assert any(k.startswith("transport.mlps.pitch") for k in sd0)
+    batch = random_batch(cfg, 2)
+    assert torch.equal(policy.select_action(batch), loaded.select_action(batch))
+
+
+# --------------------------------------------------------------------------------------
+# lerobot-train / lerobot-eval on a recorded block-insertion-sixdof dataset
+# --------------------------------------------------------------------------------------
+
+
+def _run(cmd, cwd, timeout):
+    env = dict(os.environ, HF_HUB_OFFLINE="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    proc = subprocess.run(cmd, env=env, cwd=cwd, capture_output=True, text=True, timeout=timeout)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-5000:]
+    return proc
+
+
+@pytest.fixture(scope="module")
+def sixdof_checkpoint(tmp_path_factory):
+    """Record 2 oracle episodes of block-insertion-sixdof, train 2 steps of the se3 policy with
+    lerobot-train -> the checkpoint's pretrained_model folder."""
+    pytest.importorskip("pybullet")
+    tmp = tmp_path_factory.mktemp("sixdof")
+    data = tmp / "data"
+    _run([sys.executable, "-m", "lerobot_transporter.scripts.record", "--task", "block-insertion-sixdof",
+          "--episodes", "2", "--root", str(data), "--heightmap-source", "orthographic", "--no-progress"], tmp, 600)
+    out = tmp / "train"
+    _run([sys.executable, "-m", "lerobot.scripts.lerobot_train", "--dataset.repo_id=local/ravens_block-insertion-sixdof",
+          f"--dataset.root={data}", "--policy.type=transporter", "--policy.place_head=se3",
+          "--policy.width_divisor=16", "--policy.n_rotations=12", "--policy.device=cpu", "--num_workers=0",
+          "--steps=2", "--batch_size=2", "--env_eval_freq=0", "--save_freq=2", "--log_freq=1",
+          "--wandb.enable=false", f"--output_dir={out}"], tmp, 600)
+    return out / "checkpoints" / "last" / "pretrained_model"
+
+
+def test_lerobot_train_sixdof(sixdof_checkpoint):
+    for name in ("config.json", "model.safetensors", "policy_preprocessor.json", "policy_postprocessor.json"):
+        assert (sixdof_checkpoint / name).exists(), name
+    policy = TransporterPolicy.from_pretrained(sixdof_checkpoint)
+    assert policy.config.place_head == "se3" and policy.config.image_shape == (320, 160)
+    H, W = policy.config.image_shape
+    batch = {"observation.images.color": torch.rand(1, 3, H, W), "observation.heightmap": torch.rand(1, H, W) * 30}
+    a = policy.select_action(batch)
+    assert a.shape == (1, 14) and torch.allclose(a[:, 10:14].norm(dim=1), torch.ones(1), atol=1e-6)
+
+
+@pytest.mark.slow
+def test_lerobot_eval_sixdof(sixdof_checkpoint, tmp_path):
+    """One episode of lerobot-eval on block-insertion-sixdof with the 2-step checkpoint."""
+    proc = _run([sys.executable, "-m", "lerobot.scripts.lerobot_eval", f"--policy.path={sixdof_checkpoint}",
+                 "--env.type=ravens", "--env.task=block-insertion-sixdof", "--env.heightmap_source=orthographic",
+                 "--eval.n_episodes=1", "--eval.batch_size=1", "--eval.use_async_envs=false", "--policy.device=cpu",
+                 f"--output_dir={tmp_path / 'eval'}"], tmp_path, 600)
+    assert "pc_success" in proc.stdout + proc.stderr
