@@ -16,7 +16,8 @@ import gymnasium as gym
 from .tasks import TASKS, get_task_class
 
 GYM_NAMESPACE = "ravens"
-ENTRY_POINT = "lerobot_transporter.envs.gym_env:RavensEnv"
+#: The env factory: a RavensEnv, wrapped for rerun logging only when LEROBOT_TRANSPORTER_RERUN is set.
+ENTRY_POINT = "lerobot_transporter.viz.wrapper:make_ravens_env"
 
 
 def gym_id(task: str) -> str:
