@@ -38,7 +38,8 @@ def config_for(task: str) -> dict:
     return {
         "dataset": {"repo_id": f"local/ravens_{name}", "root": f"data/ravens_{name}"},
         "env": {"type": "ravens", "task": task},
-        "policy": {"type": "transporter"},
+        # 6DoF insertion needs the paper's hybrid SE(3) place head (z, roll, pitch regression).
+        "policy": {"type": "transporter", **({"place_head": "se3"} if task == "block-insertion-sixdof" else {})},
         "output_dir": None,
         "job_name": f"transporter_{name}",
         "seed": 1000,

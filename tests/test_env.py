@@ -86,3 +86,21 @@ def test_bad_actions():
 def test_unknown_task_lists_valid_names():
     with pytest.raises(ValueError, match="block-insertion"):
         gym.make("lerobot_transporter.envs:ravens/block-insertion", task="no-such-task")
+
+
+def test_place_height_read_off_the_height_map_still_inserts():
+    """A policy's place z is the surface under the target pixel (Ravens' Transporter reads it
+    off the height map), not where the tip ends; the primitive must not slam the block down."""
+    from lerobot_transporter.geometry import xyz_to_pix
+
+    env = gym.make(gym_id("block-insertion"), heightmap_source="orthographic")
+    try:
+        for seed in (0, 2):
+            obs, _ = env.reset(seed=seed)
+            action = env.unwrapped.oracle_action().copy()
+            row, col = xyz_to_pix(action[7:10])
+            action[9] = obs["heightmap"][row, col] / 1000.0
+            _, reward, *_ = env.step(action)
+            assert reward > 0.99, f"seed {seed}"
+    finally:
+        env.close()

@@ -23,6 +23,7 @@ from lerobot_transporter.policy.labels import (
     image_transform_matrix,
     se3_labels,
     se3_labels_to_action,
+    se3_pose_errors,
     transform_pixels,
     transform_yaw,
     warp_nearest,
@@ -99,6 +100,15 @@ def test_se3_labels_round_trip_exact():
     for i in range(8):
         q = geo.quat_from_euler(float(t["roll"][i]), float(t["pitch"][i]), -float(t["theta"][i]))
         assert geo.quat_angle(q, relative_place_quats(action[i:i + 1])[0].tolist()) < 1e-6
+
+
+def test_se3_pose_errors():
+    a = pose_action((10, 10), 0.3, (20, 20), 0.10, 0.2, -0.1, 3.0, 0.003125).unsqueeze(0)
+    b = pose_action((10, 10), 0.3, (20, 20), 0.12, 0.25, -0.1, -3.0, 0.003125).unsqueeze(0)
+    e = se3_pose_errors(a, b)
+    assert e["z"].item() == pytest.approx(0.02)
+    assert e["roll"].item() == pytest.approx(0.05, abs=1e-9) and e["pitch"].item() == pytest.approx(0.0, abs=1e-9)
+    assert e["yaw"].item() == pytest.approx(2 * math.pi - 6.0, abs=1e-9)
 
 
 def test_se3_labels_pure_yaw_match_se2_bins():
@@ -331,8 +341,8 @@ def sixdof_checkpoint(tmp_path_factory):
     _run([sys.executable, "-m", "lerobot_transporter.scripts.record", "--task", "block-insertion-sixdof",
           "--episodes", "2", "--root", str(data), "--heightmap-source", "orthographic", "--no-progress"], tmp, 600)
     out = tmp / "train"
-    _run([sys.executable, "-m", "lerobot.scripts.lerobot_train", "--dataset.repo_id=local/ravens_block-insertion-sixdof",
-          f"--dataset.root={data}", "--policy.type=transporter", "--policy.place_head=se3",
+    _run([sys.executable, "-m", "lerobot.scripts.lerobot_train",
+          "--dataset.repo_id=local/ravens_block-insertion-sixdof", f"--dataset.root={data}", "--policy.type=transporter", "--policy.place_head=se3",
           "--policy.width_divisor=16", "--policy.n_rotations=12", "--policy.device=cpu", "--num_workers=0",
           "--steps=2", "--batch_size=2", "--env_eval_freq=0", "--save_freq=2", "--log_freq=1",
           "--wandb.enable=false", f"--output_dir={out}"], tmp, 600)

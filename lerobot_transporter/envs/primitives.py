@@ -136,7 +136,12 @@ def pick_place(
         return PrimitiveResult(ok, grasped=False, steps=budget.used, message="nothing grasped")
     preplace = _offset(place, height)
     floor = place[0][2] - MAX_OVERSHOOT
-    contact, ok = _descend(robot, preplace, floor, budget, speed, expected_z=float(place[0][2]))
+    # The slow part of the descent starts DESCENT_START above where the held object could
+    # first touch: the place height may be the surface under the target (a policy reads it
+    # off the height map) rather than where the tip ends, so add how far the object hangs
+    # below the tip.
+    hang = max(0.0, float(robot.tip_pose()[0][2] - world.aabb(robot.ee.held_body)[0][2]))
+    contact, ok = _descend(robot, preplace, floor, budget, speed, expected_z=float(place[0][2]) + hang)
     robot.ee.release()
     if not ok:
         return PrimitiveResult(False, grasped=True, steps=budget.used, message="place descent ran out of steps")

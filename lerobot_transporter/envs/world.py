@@ -214,6 +214,11 @@ class World:
         pos, quat = p.getBasePositionAndOrientation(body, physicsClientId=self.client)
         return np.array(pos), np.array(quat)
 
+    def aabb(self, body: int) -> tuple[np.ndarray, np.ndarray]:
+        """World axis-aligned bounding box (min xyz, max xyz) of a body, metres."""
+        lo, hi = p.getAABB(body, physicsClientId=self.client)
+        return np.array(lo), np.array(hi)
+
     def set_pose(self, body: int, pose) -> None:
         p.resetBasePositionAndOrientation(body, list(pose[0]), list(pose[1]), physicsClientId=self.client)
         p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=self.client)

@@ -1,5 +1,6 @@
-"""``TransporterConfig``: the configuration of the SE(2) Transporter policy (LeRobot type
-``transporter``).
+"""``TransporterConfig``: the configuration of the Transporter policy (LeRobot type
+``transporter``): SE(2) by default, the paper's hybrid SE(3) place head with
+``place_head="se3"``.
 
 Defaults are the paper's model (Zeng et al. 2020, Ravens): three ResNet43_8s FCNs at full
 width, a 64 px query crop, 36 rotation bins, Adam lr 1e-4, random SE(2) augmentation.
@@ -48,6 +49,28 @@ class TransporterConfig(PreTrainedConfig):
             fastest on CPU), "grouped" (one grouped conv2d) or "reference" (loop over
             samples and rotations). All give the same numbers up to float rounding.
 
+    SE(3) place head (the paper's hybrid 6DoF model, facts §3.5)
+        place_head: "se2" (default: the SE(2) model, x, y, yaw; place z read from the height
+            map) or "se3": the key/query FCNs get ``se3_channels`` outputs; channels
+            0:transport_channels give the SE(2) logits as before, and three more
+            cross-correlations over channel slices of se3_channels/3 (z 0:8, roll 8:16,
+            pitch 16:24) are read in a window around the SE(2) place (the label in training,
+            the argmax at inference) and mapped value by value through one MLP per DoF.
+            The place pose gets z [m, absolute world height], roll and pitch [rad] of
+            ``R = Rz(yaw) Ry(pitch) Rx(roll)`` relative to a pick at identity orientation
+            (``labels.se3_labels``).
+        se3_channels: output channels of the key and query FCNs with place_head="se3" [-]
+            (24 in the paper); a multiple of 3, >= transport_channels.
+        se3_window: side of the square pixel window of regression values around the place
+            pixel [px] (7 in the paper); odd. Training applies the loss to every value in the
+            window; inference averages the MLP outputs over it.
+        se3_rotation_window: half-width of the rotation-bin window [bins] (+-1 in the paper).
+        se3_mlp_width: width of the two hidden layers of each per-DoF MLP [-] (32).
+        se3_loss_weight: weight of each Huber loss (z, roll, pitch) added to the SE(2)
+            cross-entropy [-] (10 in the original code).
+        se3_huber_delta: Huber threshold, in the label's unit (m for z, rad for roll/pitch) [-]
+            (1.0, the Keras default).
+
     Training
         augment: random SE(2) augmentation of image and labels inside ``forward`` (Ravens
             ``perturb``: rotation ~ N(0, aug_rotation_std_deg^2), translation ~
@@ -72,6 +95,15 @@ class TransporterConfig(PreTrainedConfig):
     transport_channels: int = 3
     width_divisor: int = 1
     correlation: str = "fft"
+
+    # SE(3) place head
+    place_head: str = "se2"
+    se3_channels: int = 24
+    se3_window: int = 7
+    se3_rotation_window: int = 1
+    se3_mlp_width: int = 32
+    se3_loss_weight: float = 10.0
+    se3_huber_delta: float = 1.0
 
     # training
     augment: bool = True
@@ -101,6 +133,16 @@ class TransporterConfig(PreTrainedConfig):
             raise ValueError(f"crop_size: expected a positive multiple of 8 px, got {self.crop_size}")
         if self.n_rotations < 1:
             raise ValueError(f"n_rotations: expected >= 1, got {self.n_rotations}")
+        if self.place_head not in ("se2", "se3"):
+            raise ValueError(f"place_head: expected 'se2' or 'se3', got {self.place_head!r}")
+        if self.se3_channels < self.transport_channels or self.se3_channels % 3:
+            raise ValueError(f"se3_channels: expected a multiple of 3 >= transport_channels "
+                             f"({self.transport_channels}), got {self.se3_channels}")
+        if self.se3_window < 1 or self.se3_window % 2 == 0:
+            raise ValueError(f"se3_window: expected a positive odd number of px, got {self.se3_window}")
+        if self.se3_rotation_window < 0 or 2 * self.se3_rotation_window + 1 > self.n_rotations:
+            raise ValueError(f"se3_rotation_window: expected 0 <= bins and 2*bins+1 <= n_rotations "
+                             f"({self.n_rotations}), got {self.se3_rotation_window}")
         if self.width_divisor < 1:
             raise ValueError(f"width_divisor: expected >= 1, got {self.width_divisor}")
         if len(self.bounds) != 6:

@@ -10,6 +10,12 @@ Conventions (see ``lerobot_transporter/schema.py`` and ``geometry.py``):
   ``theta_place = -yaw_place - theta_pick = yaw_pick - yaw_place``, then ``theta_pick = 0``;
   ``bin = round(theta_place / (2*pi/n)) mod n``. At inference the place yaw is ``-bin * 2*pi/n``
   (relative to a pick at yaw 0, the pick quaternion being the identity).
+* SE(3) place head (``place_head="se3"``, see ``se3_labels``): the place orientation relative
+  to a pick at identity orientation, ``G = R_place R_pick^-1``, is decomposed as
+  ``G = Rz(yaw) Ry(pitch) Rx(roll)`` (pybullet / ``geometry.quat_from_euler``);
+  ``theta = -yaw`` gives the rotation bin, ``roll`` and ``pitch`` are regressed, and z is the
+  place position's absolute height [m]. The SE(2) augmentation (a world rotation ``Rz(a)``
+  about a vertical axis) maps ``G -> Rz(a) G Rz(-a)``; the labels are recomputed from that.
 * The query crop of bin ``k`` samples the input at ``pivot + R(+k * 2*pi/n) @ (q - pivot)`` in
   ``(col, row)`` coordinates (see ``networks.rotated_crops``); the test
   ``tests/test_policy_labels.py::test_rotation_sign_identity_features`` pins the two together.
@@ -22,6 +28,8 @@ import math
 import numpy as np
 import torch
 from torch import Tensor
+
+from .. import geometry as geo
 
 # Ravens' input normalisation (colour on a [0, 1] scale, height in metres).
 COLOR_MEAN = 0.18877631
@@ -239,13 +247,95 @@ def sample_perturbation(p0: Tensor, p1: Tensor, shape: tuple[int, int], rot_sigm
 
 
 def perturb(raw: Tensor, p0: Tensor, p1: Tensor, rot_sigma: float = math.pi / 3,
-            generator: torch.Generator | None = None):
+            generator: torch.Generator | None = None, return_transform: bool = False):
     """Ravens ``perturb`` for a batch: warp (B, C, H, W) raw images and move the (B, 2) pick and
     place pixels with the same random SE(2) transform. Rotation labels are unchanged (pick
-    and place rotate together). Returns (images, p0, p1)."""
+    and place rotate together). Returns (images, p0, p1), plus the (B, 3, 3) float64 pixel
+    transforms (``image_transform_matrix`` layout) when ``return_transform``."""
     H, W = raw.shape[-2:]
     m = sample_perturbation(p0, p1, (H, W), rot_sigma=rot_sigma, generator=generator)
     img = warp_nearest(raw, m.to(raw.device))
     _, q0 = transform_pixels(p0.cpu(), m)
     _, q1 = transform_pixels(p1.cpu(), m)
+    if return_transform:
+        return img, q0.to(p0.device), q1.to(p1.device), m
     return img, q0.to(p0.device), q1.to(p1.device)
+
+
+def transform_yaw(transform: Tensor) -> Tensor:
+    """(B, 3, 3) pixel transforms -> (B,) rotation angle [rad]. Pixels are (col, row) = (x, y),
+    so a pixel rotation by ``a`` is the world rotation ``Rz(a)`` (about +z)."""
+    return torch.atan2(transform[:, 1, 0], transform[:, 0, 0])
+
+
+# --------------------------------------------------------------------------------------
+# SE(3) place labels (place_head="se3")
+# --------------------------------------------------------------------------------------
+
+
+def se3_labels(action, n_rotations: int, aug_yaw=None) -> dict[str, Tensor]:
+    """(B, 14) actions -> SE(3) place labels, float64 (B,) each (``bin`` long).
+
+    ``G = R_place R_pick^-1`` is the place orientation for a pick executed at identity
+    orientation (the object's rotation during the move; equal to ``R_place`` for the oracle's
+    demos, whose pick quaternion is the identity). With the SE(2) augmentation's world yaw
+    ``aug_yaw`` (B,) [rad], ``G <- Rz(aug_yaw) G Rz(-aug_yaw)`` (pick and place both rotated).
+    Then ``G = Rz(yaw) Ry(pitch) Rx(roll)`` (``geometry.euler_from_quat``), and
+
+    * ``theta`` = -yaw [rad] (continuous), ``bin`` = round(theta / (2 pi / n)) mod n;
+    * ``roll``, ``pitch`` [rad], the tilt in G's yaw-aligned frame;
+    * ``z``: the place position's absolute world height [m] (unchanged by the augmentation).
+    """
+    a = _t(action)
+    if a.ndim == 1:
+        a = a.unsqueeze(0)
+    B = a.shape[0]
+    yaws = np.zeros(B) if aug_yaw is None else _t(aug_yaw).reshape(B).numpy()
+    an = a.numpy()
+    euler = np.zeros((B, 3))
+    for i in range(B):
+        g = geo.quat_multiply(geo.quat_normalize(an[i, 10:14]), geo.quat_inverse(geo.quat_normalize(an[i, 3:7])))
+        if yaws[i] != 0.0:
+            rz = geo.quat_from_yaw(yaws[i])
+            g = geo.quat_multiply(geo.quat_multiply(rz, g), geo.quat_inverse(rz))
+        euler[i] = geo.euler_from_quat(g)
+    e = torch.from_numpy(euler)
+    theta = -e[:, 2]
+    return {"bin": yaw_to_bin(theta, n_rotations), "theta": theta, "z": a[:, 9].clone(),
+            "roll": e[:, 0], "pitch": e[:, 1]}
+
+
+def se3_place_quat(yaw, roll, pitch) -> Tensor:
+    """(B,) yaw, roll, pitch [rad] -> (B, 4) float64 quaternions xyzw of
+    ``Rz(yaw) Ry(pitch) Rx(roll)`` (``geometry.quat_from_euler``); inverse of ``se3_labels``
+    with ``yaw = -theta``."""
+    y, r, p = (_t(v).reshape(-1).cpu().numpy() for v in (yaw, roll, pitch))
+    return torch.from_numpy(np.stack([geo.quat_from_euler(r[i], p[i], y[i]) for i in range(len(y))])
+                            if len(y) else np.zeros((0, 4)))
+
+
+def se3_labels_to_action(p0: Tensor, p1: Tensor, place_bin: Tensor, z: Tensor, roll: Tensor, pitch: Tensor,
+                         height_m: Tensor, bounds, pixel_size: float, n_rotations: int) -> Tensor:
+    """SE(2) pixels + bin and the regressed (z [m], roll, pitch [rad]) -> (B, 14) float32 action.
+
+    As ``labels_to_action`` (pick at the identity orientation, pick z from the height map,
+    place yaw ``-bin 2 pi / n``) but the place z is ``z`` (absolute) and the place quaternion
+    is ``Rz(yaw) Ry(pitch) Rx(roll)``.
+    """
+    action = labels_to_action(p0, p1, place_bin, height_m, bounds, pixel_size, n_rotations)
+    yaw = -place_bin.to(torch.float64).cpu() * (2 * math.pi / n_rotations)
+    action[:, 9] = z.to(action.dtype)
+    action[:, 10:14] = se3_place_quat(yaw, roll, pitch).to(action.device, action.dtype)
+    return action
+
+
+def se3_pose_errors(pred, target) -> dict[str, Tensor]:
+    """Absolute errors (B,) of predicted vs target (B, 14) actions in the ``se3_labels`` terms:
+    ``z`` [m] and ``yaw``, ``roll``, ``pitch`` [rad] (angles wrapped into [0, pi]) of the place
+    orientation relative to the pick, for the benchmark's per-DoF mean absolute errors."""
+    a, b = se3_labels(pred, 1), se3_labels(target, 1)
+    out = {"z": (a["z"] - b["z"]).abs()}
+    for name, key in (("yaw", "theta"), ("roll", "roll"), ("pitch", "pitch")):
+        d = a[key] - b[key]
+        out[name] = torch.atan2(torch.sin(d), torch.cos(d)).abs()
+    return out

@@ -1,4 +1,4 @@
-"""``TransporterPolicy``: the SE(2) Transporter Network (Zeng et al. 2020) as a LeRobot policy.
+"""``TransporterPolicy``: the Transporter Network (Zeng et al. 2020) as a LeRobot policy.
 
 * pick  = ``Attention``: FCN over the 6-channel (RGB + 3x height) input, softmax over pixels;
 * place = ``Transport``: key FCN on the padded input, query FCN on 36 rotated crops around
@@ -8,6 +8,11 @@ Training labels come from the 14-number action inside ``forward`` (``labels.acti
 the random SE(2) augmentation (``labels.perturb``) is applied there too, to image and labels
 together. The pick and place losses are summed: their parameters are disjoint, so one Adam on
 the sum equals the paper's two optimisers. No simulator is imported here.
+
+With ``place_head="se3"`` the place head is ``TransportSE3`` (24-channel FCNs): the SE(2)
+logits as above from channels 0:3, plus z / roll / pitch regressed in a window around the
+place (``labels.se3_labels`` gives the targets, after the augmentation's world yaw), with
+``se3_loss_weight`` x Huber losses added per DoF.
 """
 
 from __future__ import annotations
@@ -20,8 +25,8 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from torch import Tensor
 
 from .configuration_transporter import ACTION_DIM, ACTION_KEY, TransporterConfig
-from .labels import action_to_labels, labels_to_action, perturb
-from .networks import Attention, Transport, scaled_widths
+from .labels import action_to_labels, labels_to_action, perturb, se3_labels, se3_labels_to_action, transform_yaw
+from .networks import SE3_DOFS, Attention, Transport, TransportSE3, scaled_widths
 
 
 class TransporterPolicy(PreTrainedPolicy):
@@ -34,8 +39,13 @@ class TransporterPolicy(PreTrainedPolicy):
         self.config = config
         widths = scaled_widths(config.width_divisor)
         self.attention = Attention(widths)
-        self.transport = Transport(config.n_rotations, config.crop_size, config.transport_channels, widths,
-                                   config.correlation)
+        if config.place_head == "se3":
+            self.transport = TransportSE3(config.n_rotations, config.crop_size, config.transport_channels,
+                                          config.se3_channels, widths, config.correlation, config.se3_window,
+                                          config.se3_rotation_window, config.se3_mlp_width)
+        else:
+            self.transport = Transport(config.n_rotations, config.crop_size, config.transport_channels, widths,
+                                       config.correlation)
 
     # ---- LeRobot contract --------------------------------------------------------------
 
@@ -103,7 +113,31 @@ class TransporterPolicy(PreTrainedPolicy):
         loss_place = F.cross_entropy(place, target, reduction="none")
         return loss_pick, loss_place
 
+    def losses_se3(self, raw: Tensor, p0: Tensor, p1: Tensor, targets: dict[str, Tensor]) -> dict[str, Tensor]:
+        """Per-sample losses (B,) of the SE(3) model: pick and place cross-entropy (the place
+        bin is ``targets["bin"]``) and, per DoF, ``se3_loss_weight`` x the Huber loss averaged
+        over the valid window values around the labelled place pixel and bin."""
+        cfg = self.config
+        h, w = cfg.image_shape
+        dev = raw.device
+        p0, p1 = p0.to(dev), p1.to(dev)
+        rot = targets["bin"].to(dev)
+        pick = self.attention(raw).flatten(1)
+        out = {"pick": F.cross_entropy(pick, p0[:, 0] * w + p0[:, 1], reduction="none")}
+        key, kernel = self.transport.features(raw, p0)
+        place = self.transport.logits(key, kernel).flatten(1)
+        out["place"] = F.cross_entropy(place, (rot * h + p1[:, 0]) * w + p1[:, 1], reduction="none")
+        preds, valid = self.transport.regress(key, kernel, p1, rot)
+        vf = valid.to(raw.dtype)
+        for dof in SE3_DOFS:
+            target = targets[dof].to(device=dev, dtype=raw.dtype).view(-1, 1, 1, 1).expand_as(preds[dof])
+            hub = F.huber_loss(preds[dof], target, delta=cfg.se3_huber_delta, reduction="none")
+            out[dof] = cfg.se3_loss_weight * (hub * vf).flatten(1).sum(1) / vf.flatten(1).sum(1).clamp_min(1.0)
+        return out
+
     def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
+        if self.config.place_head == "se3":
+            return self._forward_se3(batch, reduction)
         raw, _ = self.inputs(batch)
         p0, p1, rot = self.labels(batch[ACTION_KEY], raw.shape[0])
         # Frames flagged ``next.done`` are an episode's final observation: no action was
@@ -132,12 +166,50 @@ class TransporterPolicy(PreTrainedPolicy):
             return out, info
         return per_sample.mean(), info
 
+    def _forward_se3(self, batch: dict[str, Tensor], reduction: str) -> tuple[Tensor, dict]:
+        """``forward`` of the SE(3) model; info adds loss_z, loss_roll, loss_pitch (the weighted
+        terms of the loss, so loss = loss_pick + loss_place + loss_z + loss_roll + loss_pitch)."""
+        cfg = self.config
+        raw, _ = self.inputs(batch)
+        B = raw.shape[0]
+        p0, p1, _ = self.labels(batch[ACTION_KEY], B)
+        keep = self._action_frames(batch, B, raw.device)
+        n_keep = int(keep.sum())
+        names = ("pick", "place", *SE3_DOFS)
+        if n_keep == 0:
+            zero = sum(p.sum() for p in self.parameters()) * 0.0
+            info = {**{f"loss_{k}": 0.0 for k in names}, "action_frames": 0.0}
+            return (torch.zeros(B, device=raw.device) if reduction == "none" else zero), info
+        action = batch[ACTION_KEY].reshape(B, ACTION_DIM).detach().cpu()
+        if n_keep < B:
+            kc = keep.cpu()
+            raw, p0, p1, action = raw[keep], p0[kc], p1[kc], action[kc]
+        aug_yaw = None
+        if self.training and cfg.augment:
+            raw, p0, p1, m = perturb(raw, p0, p1, rot_sigma=math.radians(cfg.aug_rotation_std_deg),
+                                     return_transform=True)
+            aug_yaw = transform_yaw(m)
+        targets = se3_labels(action, cfg.n_rotations, aug_yaw)
+        losses = self.losses_se3(raw, p0, p1, targets)
+        per_sample = sum(losses[k] for k in names)
+        info = {f"loss_{k}": float(losses[k].detach().mean()) for k in names}
+        info["action_frames"] = float(n_keep)
+        if reduction == "none":
+            out = torch.zeros(keep.shape[0], dtype=per_sample.dtype, device=per_sample.device)
+            out[keep] = per_sample
+            return out, info
+        return per_sample.mean(), info
+
     def _action_frames(self, batch: dict[str, Tensor], batch_size: int, device) -> Tensor:
         """Bool (B,): True for frames whose action was executed, False for final observations."""
         done = batch.get(self.config.done_key) if self.config.done_key else None
         if done is None:
             return torch.ones(batch_size, dtype=torch.bool, device=device)
-        return ~done.reshape(-1).to(device=device, dtype=torch.bool)
+        # LeRobot's batch<->transition round trip turns a missing next.done into a plain False
+        done = torch.as_tensor(done).reshape(-1).to(device=device, dtype=torch.bool)
+        if done.numel() == 1 and batch_size != 1:
+            done = done.expand(batch_size)
+        return ~done
 
     def augment(self, raw: Tensor, p0: Tensor, p1: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """Random SE(2) transform of images and label pixels (torch's global RNG)."""
@@ -151,12 +223,29 @@ class TransporterPolicy(PreTrainedPolicy):
         raw, height = self.inputs(batch)
         pick = self.attention(raw).flatten(1).argmax(dim=1)
         p0 = torch.stack([pick // w, pick % w], dim=1)
-        place = self.transport(raw, p0).flatten(1).argmax(dim=1)
+        if cfg.place_head == "se3":
+            key, kernel = self.transport.features(raw, p0)
+            place = self.transport.logits(key, kernel).flatten(1).argmax(dim=1)
+        else:
+            place = self.transport(raw, p0).flatten(1).argmax(dim=1)
         rot = place // (h * w)
         rest = place % (h * w)
         p1 = torch.stack([rest // w, rest % w], dim=1)
+        if cfg.place_head == "se3":
+            z, roll, pitch = self.regress_se3(key, kernel, p1, rot)
+            action = se3_labels_to_action(p0, p1, rot, z, roll, pitch, height, cfg.bounds_array, cfg.pixel_size,
+                                          cfg.n_rotations)
+            return action.unsqueeze(1)
         action = labels_to_action(p0, p1, rot, height, cfg.bounds_array, cfg.pixel_size, cfg.n_rotations)
         return action.unsqueeze(1)
+
+    def regress_se3(self, key: Tensor, kernel: Tensor, p1: Tensor, rot: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """(z [m], roll [rad], pitch [rad]), each (B,): the MLP outputs averaged over the valid
+        window values around place pixel ``p1`` and bin ``rot``."""
+        preds, valid = self.transport.regress(key, kernel, p1, rot)
+        vf = valid.to(key.dtype)
+        n = vf.flatten(1).sum(1).clamp_min(1.0)
+        return tuple((preds[d] * vf).flatten(1).sum(1) / n for d in SE3_DOFS)
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:

@@ -228,3 +228,108 @@ class Transport(nn.Module):
     def forward(self, raw: Tensor, p0: Tensor, correlation: str | None = None) -> Tensor:
         key, kernel = self.features(raw, p0)
         return CORRELATIONS[correlation or self.correlation](key, kernel)
+
+
+# --------------------------------------------------------------------------------------
+# SE(3) place head (TransportHybrid6DoF, paper appendix "SE(3) Transporter Networks")
+# --------------------------------------------------------------------------------------
+
+#: Regressed degrees of freedom of the SE(3) head, in channel-slice order.
+SE3_DOFS = ("z", "roll", "pitch")
+
+
+def window_indices(p1: Tensor, bins: Tensor, n_rotations: int, shape: tuple[int, int], window: int,
+                   rot_window: int) -> tuple[Tensor, Tensor]:
+    """Rotation bins (B, 2*rot_window+1) around ``bins`` (B,) (wrapping mod n) and the validity
+    mask (B, 2*rot_window+1, window, window) of the ``window`` x ``window`` pixels centred on
+    ``p1`` (B, 2): True where the pixel lies inside the ``shape`` = (H, W) image."""
+    dk = torch.arange(-rot_window, rot_window + 1, device=bins.device)
+    ks = torch.remainder(bins.view(-1, 1) + dk.view(1, -1), n_rotations)
+    h = window // 2
+    d = torch.arange(-h, h + 1, device=p1.device)
+    rows = p1[:, 0].view(-1, 1) + d.view(1, -1)  # (B, window)
+    cols = p1[:, 1].view(-1, 1) + d.view(1, -1)
+    ok = ((rows >= 0) & (rows < shape[0])).unsqueeze(2) & ((cols >= 0) & (cols < shape[1])).unsqueeze(1)
+    return ks, ok.unsqueeze(1).expand(-1, ks.shape[1], -1, -1)
+
+
+def correlate_window(key: Tensor, kernel: Tensor, p1: Tensor, ks: Tensor, window: int,
+                     correlation: str = "fft") -> Tensor:
+    """Correlation values only in a window: key (B, C, H+kh-1, W+kw-1), kernels (B, n, C, kh, kw),
+    centres p1 (B, 2) (unpadded output pixels), bins ks (B, m) -> (B, m, window, window), equal to
+    ``correlate_*(key, kernel)[b, ks[b], p1 +- window//2]`` (0-extended outside the image).
+
+    Each sample's key patch covering the window is cut out (the key zero-padded by window//2)
+    and correlated with the m selected kernels by the chosen implementation."""
+    B, n, C, kh, kw = kernel.shape
+    h = window // 2
+    keyp = F.pad(key, (h, h, h, h))
+    patches = torch.stack([keyp[b, :, int(p1[b, 0]):int(p1[b, 0]) + kh + 2 * h,
+                                int(p1[b, 1]):int(p1[b, 1]) + kw + 2 * h] for b in range(B)])
+    sel = torch.gather(kernel, 1, ks.view(B, -1, 1, 1, 1).expand(-1, -1, C, kh, kw))
+    return CORRELATIONS[correlation](patches, sel)
+
+
+class RegressionMLP(nn.Module):
+    """Per-value MLP 1 -> width -> width -> 1 with ReLU (the paper's f(.), one per DoF);
+    weights ~ N(0, 0.05^2) (Keras 'normal'), zero biases. Maps (...) -> (...)."""
+
+    def __init__(self, width: int = 32):
+        super().__init__()
+        self.net = nn.Sequential(nn.Linear(1, width), nn.ReLU(), nn.Linear(width, width), nn.ReLU(),
+                                 nn.Linear(width, 1))
+        for m in self.net:
+            if isinstance(m, nn.Linear):
+                nn.init.normal_(m.weight, std=0.05)
+                nn.init.zeros_(m.bias)
+
+    def forward(self, x: Tensor) -> Tensor:
+        return self.net(x.unsqueeze(-1)).squeeze(-1)
+
+
+class TransportSE3(Transport):
+    """Hybrid SE(2)-classification / SE(3)-regression place head.
+
+    Key and query FCNs with ``channels`` (24) outputs. Channels ``0:logit_channels`` (0:3) give
+    the SE(2) place logits exactly as ``Transport``; three further cross-correlations over
+    channel slices of ``channels // 3`` (8) give one value per (bin, pixel) for each of z
+    (0:8), roll (8:16) and pitch (16:24) -- key and kernel use the same slice (the original
+    code pairs key 8:16 with kernel 16:24 for roll, which we take for a bug). The values are
+    read only in a ``window`` x ``window`` pixel, +-``rot_window`` bin neighbourhood and passed
+    one by one through a ``RegressionMLP`` per DoF.
+    """
+
+    def __init__(self, n_rotations: int = 36, crop_size: int = 64, logit_channels: int = 3, channels: int = 24,
+                 widths: tuple[int, ...] = PAPER_WIDTHS, correlation: str = "fft", window: int = 7,
+                 rot_window: int = 1, mlp_width: int = 32):
+        super().__init__(n_rotations, crop_size, channels, widths, correlation)
+        if logit_channels > channels or channels % 3:
+            raise ValueError(f"TransportSE3: need channels divisible by 3 and >= logit_channels, got "
+                             f"{channels} / {logit_channels}")
+        self.logit_channels = logit_channels
+        self.window = window
+        self.rot_window = rot_window
+        s = channels // 3
+        self.slices = {dof: slice(i * s, (i + 1) * s) for i, dof in enumerate(SE3_DOFS)}
+        self.mlps = nn.ModuleDict({dof: RegressionMLP(mlp_width) for dof in SE3_DOFS})
+
+    def logits(self, key: Tensor, kernel: Tensor, correlation: str | None = None) -> Tensor:
+        lc = self.logit_channels
+        return CORRELATIONS[correlation or self.correlation](key[:, :lc], kernel[:, :, :lc])
+
+    def forward(self, raw: Tensor, p0: Tensor, correlation: str | None = None) -> Tensor:
+        key, kernel = self.features(raw, p0)
+        return self.logits(key, kernel, correlation)
+
+    def regress(self, key: Tensor, kernel: Tensor, p1: Tensor, bins: Tensor,
+                correlation: str | None = None) -> tuple[dict[str, Tensor], Tensor]:
+        """-> ({dof: predictions (B, m, window, window)}, validity mask of the same shape), in the
+        window around place pixels ``p1`` (B, 2) and bins ``bins`` (B,)."""
+        H, W = key.shape[-2] - self.crop_size, key.shape[-1] - self.crop_size
+        ks, valid = window_indices(p1, bins, self.n_rotations, (H, W), self.window, self.rot_window)
+        out = {}
+        for dof, sl in self.slices.items():
+            values = correlate_window(key[:, sl], kernel[:, :, sl], p1, ks, self.window,
+                                      correlation or self.correlation)
+            out[dof] = self.mlps[dof](values)
+        return out, valid

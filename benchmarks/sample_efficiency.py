@@ -1,0 +1,153 @@
+"""Sample efficiency: train on n demos, pick the checkpoint on validation seeds, test on 100 seeds.
+
+The paper's protocol (Table 1): for each task and n in {1, 10, 100, 1000} demonstrations,
+train, choose the best checkpoint by validation performance, report the mean total reward
+(x100) over 100 unseen test episodes. Everything runs through LeRobot's own scripts, as a
+user would: ``ravens-record`` (demos, train seeds), ``lerobot-train`` (checkpoints every
+``--save-every`` steps), ``lerobot-eval`` on validation seeds (``--val-seed``, default 5000+)
+for each checkpoint in ``--eval-steps``, then ``lerobot-eval`` of the best one on the test
+seeds (1000, 1001, ...; disjoint from demos and validation).
+
+    # CPU-sized run (1/8-width networks, short schedule):
+    python benchmarks/sample_efficiency.py --tasks block-insertion --demos 1 10 \\
+        --steps 1000 --eval-steps 500 1000 --width-divisor 8 --heightmap-source orthographic
+    # the paper's protocol, unchanged, on a GPU machine:
+    python benchmarks/sample_efficiency.py --paper --device cuda
+
+Results go to ``--out`` (markdown table, default benchmarks/results/sample_efficiency.md) and a
+JSON file next to it with every validation score.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+PAPER_TASKS = [
+    "block-insertion", "place-red-in-green", "towers-of-hanoi", "align-box-corner", "stack-block-pyramid",
+    "palletizing-boxes", "assembling-kits", "packing-boxes", "manipulating-rope", "sweeping-piles",
+]  # fmt: skip
+#: The paper's Table 1 (mean total reward x100 at 1 / 10 / 100 / 1000 demos).
+PAPER = {
+    "block-insertion": (100, 100, 100, 100),
+    "place-red-in-green": (84.5, 100, 100, 100),
+    "towers-of-hanoi": (73.1, 83.9, 97.3, 98.1),
+    "align-box-corner": (35.0, 85.0, 97.0, 98.0),
+    "stack-block-pyramid": (13.3, 42.6, 56.2, 78.2),
+    "palletizing-boxes": (63.2, 77.4, 91.7, 97.9),
+    "assembling-kits": (28.4, 78.6, 90.4, 94.6),
+    "packing-boxes": (56.8, 58.3, 72.1, 81.3),
+    "manipulating-rope": (21.9, 73.2, 85.4, 92.1),
+    "sweeping-piles": (52.4, 74.4, 71.5, 96.1),
+    "block-insertion-sixdof": (38.0, 76.0, 84.0, 91.0),
+}
+DEMO_COUNTS = (1, 10, 100, 1000)
+BIN = Path(sys.executable).parent
+
+
+def run(cmd: list[str], log: Path) -> None:
+    log.parent.mkdir(parents=True, exist_ok=True)
+    with open(log, "w") as f:
+        proc = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT, env=dict(os.environ, HF_HUB_OFFLINE="1"))
+    if proc.returncode != 0:
+        raise SystemExit(f"sample_efficiency: command failed (see {log}):\n  {' '.join(cmd)}")
+
+
+def evaluate(ckpt: Path, task: str, args, seed: int, n: int, out: Path) -> float:
+    cmd = [str(BIN / "lerobot-eval"), f"--policy.path={ckpt}", "--env.type=ravens", f"--env.task={task}",
+           f"--env.heightmap_source={args.heightmap_source}", f"--eval.n_episodes={n}",
+           f"--eval.batch_size={args.eval_batch_size}", f"--seed={seed}", f"--policy.device={args.device}",
+           f"--output_dir={out}"]  # fmt: skip
+    run(cmd, out.with_suffix(".log"))
+    return float(json.loads((out / "eval_info.json").read_text())["overall"]["avg_sum_reward"])
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--tasks", nargs="*", default=["block-insertion", "place-red-in-green", "align-box-corner"])
+    ap.add_argument("--demos", nargs="*", type=int, default=[1, 10])
+    ap.add_argument("--steps", type=int, default=1000, help="training steps")
+    ap.add_argument("--eval-steps", nargs="*", type=int, default=None, help="checkpoints to validate (default: --steps)")
+    ap.add_argument("--save-every", type=int, default=None, help="checkpoint interval (default: gcd of eval steps)")
+    ap.add_argument("--batch-size", type=int, default=1)
+    ap.add_argument("--width-divisor", type=int, default=1, help="1 = paper-size networks")
+    ap.add_argument("--lr", type=float, default=1e-4)
+    ap.add_argument("--val-episodes", type=int, default=20)
+    ap.add_argument("--test-episodes", type=int, default=100)
+    ap.add_argument("--val-seed", type=int, default=5000, help="first validation seed (test seeds are 1000+)")
+    ap.add_argument("--heightmap-source", default="cameras", choices=["cameras", "orthographic"])
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--eval-batch-size", type=int, default=1)
+    ap.add_argument("--workdir", type=Path, default=Path("outputs/sample_efficiency"))
+    ap.add_argument("--out", type=Path, default=Path("benchmarks/results/sample_efficiency.md"))
+    ap.add_argument("--paper", action="store_true",
+                    help="the paper's protocol: 10 tasks x {1,10,100,1000} demos, 40k steps, checkpoints "
+                         "1k/2k/5k/10k/20k/40k, full-size networks, camera heightmaps")  # fmt: skip
+    args = ap.parse_args(argv)
+    if args.paper:
+        args.tasks, args.demos, args.steps = PAPER_TASKS, list(DEMO_COUNTS), 40000
+        args.eval_steps, args.width_divisor, args.heightmap_source = [1000, 2000, 5000, 10000, 20000, 40000], 1, "cameras"
+    eval_steps = sorted(set(args.eval_steps or [args.steps]))
+    if max(eval_steps) > args.steps:
+        ap.error(f"--eval-steps: {max(eval_steps)} is beyond --steps {args.steps}")
+    save_every = args.save_every or __import__("math").gcd(*eval_steps)
+
+    results = []
+    for task in args.tasks:
+        demo_root = args.workdir / task / "demos"
+        # One recording per task: datasets with fewer demos use its first n episodes.
+        need = max(args.demos)
+        run([str(BIN / "ravens-record"), "--task", task, "--episodes", str(need), "--root", str(demo_root),
+             "--heightmap-source", args.heightmap_source, "--no-progress"], args.workdir / task / "record.log")  # fmt: skip
+        for n in args.demos:
+            run_dir = args.workdir / task / f"n{n}"
+            train_dir = run_dir / "train"
+            t0 = time.time()
+            if not (train_dir / "checkpoints" / f"{args.steps:06d}").exists():
+                subprocess.run(["rm", "-rf", str(train_dir)], check=True)
+                episodes = json.dumps(list(range(n)))
+                head = ["--policy.place_head=se3"] if task == "block-insertion-sixdof" else []
+                run([str(BIN / "lerobot-train"), "--policy.type=transporter", *head, f"--policy.width_divisor={args.width_divisor}",
+                     f"--policy.lr={args.lr}", f"--policy.device={args.device}", f"--dataset.repo_id=local/ravens_{task}",
+                     f"--dataset.root={demo_root}", f"--dataset.episodes={episodes}", f"--steps={args.steps}",
+                     f"--batch_size={args.batch_size}", f"--save_freq={save_every}", "--env_eval_freq=0", "--num_workers=0",
+                     "--log_freq=100", "--wandb.enable=false", f"--output_dir={train_dir}"], run_dir / "train.log")  # fmt: skip
+            train_s = time.time() - t0
+            val = {}
+            for step in eval_steps:
+                ckpt = train_dir / "checkpoints" / f"{step:06d}" / "pretrained_model"
+                val[step] = evaluate(ckpt, task, args, args.val_seed, args.val_episodes, run_dir / f"val_{step}")
+            best = max(val, key=lambda s: (val[s], -s))
+            ckpt = train_dir / "checkpoints" / f"{best:06d}" / "pretrained_model"
+            test = evaluate(ckpt, task, args, 1000, args.test_episodes, run_dir / "test")
+            row = {"task": task, "demos": n, "val": val, "best_step": best, "test": test, "train_s": round(train_s, 1)}
+            results.append(row)
+            print(json.dumps(row), flush=True)
+
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.with_suffix(".json").write_text(json.dumps(results, indent=1) + "\n")
+    lines = [
+        f"Command: `python benchmarks/sample_efficiency.py {' '.join(argv if argv is not None else sys.argv[1:])}`",
+        f"Settings: {args.steps} steps, batch {args.batch_size}, width divisor {args.width_divisor}, lr {args.lr}, "
+        f"{args.heightmap_source} heightmaps, checkpoints {eval_steps} validated on {args.val_episodes} episodes "
+        f"(seeds {args.val_seed}+), best tested on {args.test_episodes} episodes (seeds 1000+), device {args.device}.",
+        "",
+        "| task | demos | test mean total reward x100 | paper | best checkpoint | validation by checkpoint | train s |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        paper = PAPER.get(r["task"])
+        ref = paper[DEMO_COUNTS.index(r["demos"])] if paper and r["demos"] in DEMO_COUNTS else "-"
+        vals = ", ".join(f"{s}: {100 * v:.1f}" for s, v in r["val"].items())
+        lines.append(f"| {r['task']} | {r['demos']} | {100 * r['test']:.1f} | {ref} | {r['best_step']} | {vals} | {r['train_s']} |")
+    args.out.write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
