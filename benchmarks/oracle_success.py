@@ -56,14 +56,7 @@ def main(argv=None) -> None:
     ap.add_argument("--out", default=None, help="also write the markdown table here")
     args = ap.parse_args(argv)
 
-    jobs = [(t, 2 * i, args.mode) for t in args.tasks for i in range(args.seeds)]
-    results: dict[str, list] = {t: [] for t in args.tasks}
-    with mp.get_context("spawn").Pool(args.workers) as pool:
-        for n, (task, seed, total, sec) in enumerate(pool.imap_unordered(_episode, jobs, chunksize=1), 1):
-            results[task].append((seed, total, sec))
-            print(f"\r{n}/{len(jobs)} episodes", end="", file=sys.stderr, flush=True)
-    print(file=sys.stderr)
-    lines = [
+    header = [
         f"Command: `python benchmarks/oracle_success.py {' '.join(argv if argv is not None else sys.argv[1:])}`",
         f"Machine: {platform.machine()}, Python {platform.python_version()}; {args.seeds} train seeds per task, "
         f"mode {args.mode}; seconds per episode with {args.workers} worker processes sharing the CPU.",
@@ -71,18 +64,25 @@ def main(argv=None) -> None:
         "| task | episodes | success (total > 0.99) | mean total reward | s/episode | failing seeds |",
         "|---|---|---|---|---|---|",
     ]
-    for task in args.tasks:
-        rows = sorted(results[task])
-        totals = np.array([r[1] for r in rows])
-        fails = [str(r[0]) for r in rows if r[1] <= 0.99]
-        lines.append(
-            f"| {task} | {len(rows)} | {np.mean(totals > 0.99):.0%} | {totals.mean():.3f} | "
-            f"{np.mean([r[2] for r in rows]):.2f} | {', '.join(fails[:12]) + (' ...' if len(fails) > 12 else '') or '-'} |"
-        )
-    print("\n".join(lines))
+    print("\n".join(header), flush=True)
     if args.out:
         with open(args.out, "w") as f:
-            f.write("\n".join(lines) + "\n")
+            f.write("\n".join(header) + "\n")
+    # Task by task, each row printed and written as soon as its seeds are done.
+    with mp.get_context("spawn").Pool(args.workers) as pool:
+        for task in args.tasks:
+            jobs = [(task, 2 * i, args.mode) for i in range(args.seeds)]
+            rows = sorted((seed, total, sec) for _, seed, total, sec in pool.imap_unordered(_episode, jobs, chunksize=1))
+            totals = np.array([r[1] for r in rows])
+            fails = [str(r[0]) for r in rows if r[1] <= 0.99]
+            line = (
+                f"| {task} | {len(rows)} | {np.mean(totals > 0.99):.0%} | {totals.mean():.3f} | "
+                f"{np.mean([r[2] for r in rows]):.2f} | {', '.join(fails[:12]) + (' ...' if len(fails) > 12 else '') or '-'} |"
+            )
+            print(line, flush=True)
+            if args.out:
+                with open(args.out, "a") as f:
+                    f.write(line + "\n")
 
 
 if __name__ == "__main__":

@@ -30,6 +30,26 @@ if [ ! -x .venv/bin/python ]; then
   "$PY" -m venv .venv
   .venv/bin/python -m pip install --quiet --upgrade pip wheel
 fi
+# pybullet has no wheel for Python >= 3.12 and compiles from source. Built in pip's usual
+# isolated environment it lacks numpy support, and then every camera image comes back as a
+# Python tuple (renders ~2x slower). So build it once against the venv's numpy, keep the
+# wheel in a local wheelhouse, and install from there.
+PYBULLET_VERSION=3.2.7
+WHEELHOUSE="${XDG_CACHE_HOME:-$HOME/.cache}/lerobot_transporter/wheels"
+if ! .venv/bin/python -c 'import pybullet, sys; sys.exit(not pybullet.isNumpyEnabled())' 2>/dev/null; then
+  .venv/bin/python -m pip install --quiet "numpy>=2.0,<2.3" "setuptools>=71,<82" wheel
+  wheel=$(ls "$WHEELHOUSE"/pybullet-"$PYBULLET_VERSION"-*.whl 2>/dev/null | head -n 1 || true)
+  if [ -z "$wheel" ]; then
+    echo "setup: compiling pybullet $PYBULLET_VERSION with numpy support (about 10 minutes, once)"
+    mkdir -p "$WHEELHOUSE"
+    .venv/bin/python -m pip wheel --quiet --no-build-isolation --no-deps --no-cache-dir \
+      "pybullet==$PYBULLET_VERSION" -w "$WHEELHOUSE"
+    wheel=$(ls "$WHEELHOUSE"/pybullet-"$PYBULLET_VERSION"-*.whl | head -n 1)
+  fi
+  .venv/bin/python -m pip install --quiet --no-deps --force-reinstall "$wheel"
+fi
 # lerobot 0.6.1 pins torch < 2.12; pip takes it from PyPI (a CUDA build, runs on the CPU).
 .venv/bin/python -m pip install --quiet -e '.[test]'
+.venv/bin/python -c 'import pybullet, sys; sys.exit(not pybullet.isNumpyEnabled())' \
+  || echo "setup: warning: pybullet was built without numpy support; rendering will be slow" >&2
 .venv/bin/python -c 'import lerobot_transporter, lerobot_policy_transporter, pybullet; print("setup: ok")'

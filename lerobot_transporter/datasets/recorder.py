@@ -221,9 +221,10 @@ def record(
     result = RecordResult(Path(writer.root), writer.num_episodes, 0, 0, 0, 0.0, 0.0, 0.0, writer.repaired)
     if target == 0:
         return result
-    remaining = target - writer.num_episodes
+    # Only the oracle's own episodes count towards --episodes (teleop ones may share the root).
+    remaining = target - writer.num_episodes_from("oracle")
     if remaining <= 0:
-        logger.info("%s already holds %d episodes (>= %d): nothing to do", writer.root, writer.num_episodes, target)
+        logger.info("%s already holds %d oracle episodes (>= %d): nothing to do", writer.root, target - remaining, target)
         result.elapsed_s = time.perf_counter() - t_start
         return result
     if max_failures is None:
@@ -239,7 +240,7 @@ def record(
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=target, initial=writer.num_episodes, desc=f"{task} [{seed_split}]", unit="ep", dynamic_ncols=True)
+        bar = tqdm(total=target, initial=target - remaining, desc=f"{task} [{seed_split}]", unit="ep", dynamic_ncols=True)
 
     pool = None
     env = None
@@ -289,7 +290,7 @@ def record(
     try:
         for _ in range(2 * workers if pool is not None else 1):
             submit()
-        while window and writer.num_episodes + writer.num_pending < target:
+        while window and writer.num_episodes_from("oracle") + writer.num_pending < target:
             idx, handle = window.popleft()
             res = handle.get() if pool is not None else simulate_episode(env, handle, include_cameras)
             submit()
@@ -342,7 +343,7 @@ def record(
         if bar is not None:
             bar.close()
     result.episodes = writer.num_episodes
-    result.added = result.episodes - (target - remaining)
+    result.added = writer.num_episodes_from("oracle") - (target - remaining)
     result.elapsed_s = time.perf_counter() - t_start
     return result
 

@@ -342,6 +342,10 @@ class DemoWriter:
         """Committed episodes."""
         return int(self.manifest["committed"]["total_episodes"])
 
+    def num_episodes_from(self, source: str) -> int:
+        """Committed episodes recorded by ``source`` (``"oracle"`` or ``"teleop"``)."""
+        return sum(1 for e in self.manifest.get("episodes", []) if e.get("ravens/source") == source)
+
     @property
     def num_pending(self) -> int:
         return len(self._pending)
