@@ -18,7 +18,6 @@ SETTLE_SPEED = 5e-3
 #: Step budget of one settle (Ravens has no cap; 4 s of simulated time here).
 SETTLE_MAX_STEPS = 4 * SIM_HZ
 #: Colours (RGB in [0, 1]) of the static scene.
-GROUND_RGBA = (0.55, 0.62, 0.72, 1.0)
 WORKSPACE_RGBA = (0.2, 0.2, 0.2, 1.0)
 
 
@@ -59,14 +58,10 @@ class World:
         self.bodies = {}
         self._shape_cache = {}
         self.steps = 0
-        # Ground: an infinite plane at z = -0.001 with a large visual slab.
+        # Ground: an infinite collision plane at z = -0.001. It has no visual: below z = 0 it
+        # never enters a height map, and drawing it costs a quarter of every camera render.
         ground_col = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c)
-        ground_vis = p.createVisualShape(
-            p.GEOM_BOX, halfExtents=[3, 3, 0.0005], rgbaColor=GROUND_RGBA, physicsClientId=c
-        )
-        self.ground = p.createMultiBody(
-            0, ground_col, ground_vis, basePosition=[0, 0, -0.001], physicsClientId=c
-        )
+        self.ground = p.createMultiBody(0, ground_col, -1, basePosition=[0, 0, -0.001], physicsClientId=c)
         # Workspace: dark grey 0.5 m x 1 m visual, its collision top at z = 0.
         ws_col = p.createCollisionShape(p.GEOM_BOX, halfExtents=[1.0, 1.5, 0.005], physicsClientId=c)
         ws_vis = p.createVisualShape(
