@@ -7,7 +7,7 @@ cd "$(dirname "$0")/.."
 
 find_python() {
   local cand
-  for cand in "${PYTHON:-}" python3.13 python3.12 python3; do
+  for cand in "${PYTHON:-}" python3.12 python3.13 python3; do
     [ -n "$cand" ] || continue
     if command -v "$cand" >/dev/null 2>&1 && "$cand" -c 'import sys; sys.exit(sys.version_info < (3, 12))' 2>/dev/null; then
       echo "$cand"; return 0
@@ -16,7 +16,7 @@ find_python() {
   # pyenv-managed interpreters (e.g. this project's machines: PYENV_VERSION=3.12.1 python3.12)
   if command -v pyenv >/dev/null 2>&1; then
     local v
-    for v in $(pyenv versions --bare 2>/dev/null | grep -E '^3\.(1[2-9])' | sort -V -r); do
+    for v in $(pyenv versions --bare 2>/dev/null | grep -E '^3\.(1[2-9])' | sort -V); do
       local exe; exe="$(pyenv root)/versions/$v/bin/python3"
       if [ -x "$exe" ]; then echo "$exe"; return 0; fi
     done
@@ -38,13 +38,14 @@ PYBULLET_VERSION=3.2.7
 WHEELHOUSE="${XDG_CACHE_HOME:-$HOME/.cache}/lerobot_transporter/wheels"
 if ! .venv/bin/python -c 'import pybullet, sys; sys.exit(not pybullet.isNumpyEnabled())' 2>/dev/null; then
   .venv/bin/python -m pip install --quiet "numpy>=2.0,<2.3" "setuptools>=71,<82" wheel
-  wheel=$(ls "$WHEELHOUSE"/pybullet-"$PYBULLET_VERSION"-*.whl 2>/dev/null | head -n 1 || true)
+  PYTAG=$(.venv/bin/python -c 'import sys; print(f"cp{sys.version_info[0]}{sys.version_info[1]}")')
+  wheel=$(ls "$WHEELHOUSE"/pybullet-"$PYBULLET_VERSION"-"$PYTAG"-*.whl 2>/dev/null | head -n 1 || true)
   if [ -z "$wheel" ]; then
     echo "setup: compiling pybullet $PYBULLET_VERSION with numpy support (about 10 minutes, once)"
     mkdir -p "$WHEELHOUSE"
     .venv/bin/python -m pip wheel --quiet --no-build-isolation --no-deps --no-cache-dir \
       "pybullet==$PYBULLET_VERSION" -w "$WHEELHOUSE"
-    wheel=$(ls "$WHEELHOUSE"/pybullet-"$PYBULLET_VERSION"-*.whl | head -n 1)
+    wheel=$(ls "$WHEELHOUSE"/pybullet-"$PYBULLET_VERSION"-"$PYTAG"-*.whl | head -n 1)
   fi
   .venv/bin/python -m pip install --quiet --no-deps --force-reinstall "$wheel"
 fi
