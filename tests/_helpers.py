@@ -51,3 +51,34 @@ def scene_state(env):
     """(poses, sizes) of the real objects in a gymnasium Ravens env's ground-truth state."""
     info = env.unwrapped.object_state()
     return info["object_poses"][info["object_mask"]], info["object_sizes"][info["object_mask"]]
+
+
+class FakeWorld:
+    """Poses set by hand: what the reward code reads of the world."""
+
+    def __init__(self):
+        self.poses = {}
+
+    def get_pose(self, body):
+        return self.poses[body]
+
+
+class FakeEnv:
+    """A simulator-free env for reward tests on constructed states."""
+
+    def __init__(self):
+        self.world = FakeWorld()
+
+
+def oracle_total(task: str, seed: int, mode: str = "train") -> float:
+    """Total reward of one oracle episode of ``task`` (orthographic maps), env closed after."""
+    import gymnasium as gym
+
+    import lerobot_transporter.envs  # noqa: F401
+    from lerobot_transporter.envs import gym_id
+
+    env = gym.make(gym_id(task), heightmap_source="orthographic", mode=mode)
+    try:
+        return run_oracle(env, seed)[0]
+    finally:
+        env.close()

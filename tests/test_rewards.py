@@ -6,19 +6,9 @@ import pytest
 from lerobot_transporter import geometry as g
 from lerobot_transporter.envs.tasks.base import Goal, Task, object_points
 from lerobot_transporter.envs.tasks.block_insertion import BlockInsertion, BlockInsertionSixDof
+from _helpers import FakeEnv
 
 
-class FakeWorld:
-    def __init__(self):
-        self.poses = {}
-
-    def get_pose(self, body):
-        return self.poses[body]
-
-
-class FakeEnv:
-    def __init__(self):
-        self.world = FakeWorld()
 
 
 def _pose_goal(task, env, symmetry, target):

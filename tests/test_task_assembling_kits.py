@@ -9,19 +9,9 @@ from lerobot_transporter import geometry as g
 from lerobot_transporter.envs.assets import kit_shapes as ks
 from lerobot_transporter.envs.assets import meshes
 from lerobot_transporter.envs.tasks.assembling_kits import AssemblingKits, fold_yaw_towards
+from _helpers import FakeEnv, oracle_total
 
 
-class FakeWorld:
-    def __init__(self):
-        self.poses = {}
-
-    def get_pose(self, body):
-        return self.poses[body]
-
-
-class FakeEnv:
-    def __init__(self):
-        self.world = FakeWorld()
 
 
 HOLES = [(np.array([0.4 + 0.09 * k, 0.1, 0.012]), g.quat_from_yaw(0.3 * k)) for k in range(5)]
@@ -111,30 +101,10 @@ def test_written_obj_files(tmp_path):
     assert vis.read_text().startswith("# generated")
 
 
-def _run_oracle(seed, mode="train"):
-    import gymnasium as gym
-
-    import lerobot_transporter.envs  # noqa: F401
-
-    env = gym.make("ravens/assembling-kits", heightmap_source="orthographic", mode=mode)
-    try:
-        _, info = env.reset(seed=seed)
-        for _ in range(AssemblingKits.max_steps):
-            action = env.unwrapped.oracle_action()
-            if action is None:
-                break
-            _, _, term, trunc, info = env.step(action)
-            if term or trunc:
-                break
-        return info["total_reward"]
-    finally:
-        env.close()
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("seed, mode", [(0, "train"), (1, "train"), (2, "test"), (3, "test")])
 def test_oracle_solves(seed, mode):
-    assert _run_oracle(seed, mode) > 0.99
+    assert oracle_total("assembling-kits", seed, mode) > 0.99
 
 
 def test_same_seed_same_scene_and_test_mode_uses_test_shapes():

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import lerobot_transporter.envs  # noqa: F401  (registers ravens/<task>)
-from _helpers import run_oracle
+from _helpers import FakeEnv, run_oracle
 from lerobot_transporter import geometry as g
 from lerobot_transporter.envs.tasks.base import Goal
 from lerobot_transporter.envs.tasks.manipulating_rope import (
@@ -25,17 +25,6 @@ IDENT = np.array([0.0, 0.0, 0.0, 1.0])
 SQUARE = (np.array([0.5, 0.1, 0.0]), g.quat_from_yaw(0.4))
 
 
-class FakeWorld:
-    def __init__(self):
-        self.poses = {}
-
-    def get_pose(self, body):
-        return self.poses[body]
-
-
-class FakeEnv:
-    def __init__(self):
-        self.world = FakeWorld()
 
 
 def test_rope_constants_and_targets_along_the_open_side():

@@ -5,19 +5,9 @@ import pytest
 
 from lerobot_transporter import geometry as g
 from lerobot_transporter.envs.tasks.packing_boxes import MARGIN, MIN_OBJECT_DIM, PackingBoxes, kd_split
+from _helpers import FakeEnv, oracle_total
 
 
-class FakeWorld:
-    def __init__(self):
-        self.poses = {}
-
-    def get_pose(self, body):
-        return self.poses[body]
-
-
-class FakeEnv:
-    def __init__(self):
-        self.world = FakeWorld()
 
 
 @pytest.mark.parametrize("seed", range(20))
@@ -74,34 +64,14 @@ def test_zone_metric_uses_the_zone_frame():
     assert task.goal_score(env, task.goals[0]) == pytest.approx((36 + 9) / 63)
 
 
-def _run_oracle(seed):
-    import gymnasium as gym
-
-    import lerobot_transporter.envs  # noqa: F401
-
-    env = gym.make("ravens/packing-boxes", heightmap_source="orthographic")
-    try:
-        _, info = env.reset(seed=seed)
-        for _ in range(PackingBoxes.max_steps):
-            action = env.unwrapped.oracle_action()
-            if action is None:
-                break
-            _, _, term, trunc, info = env.step(action)
-            if term or trunc:
-                break
-        return info["total_reward"]
-    finally:
-        env.close()
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
 def test_oracle_solves(seed):
-    assert _run_oracle(seed) > 0.99
+    assert oracle_total("packing-boxes", seed) > 0.99
 
 
 def test_oracle_solves_fast_seed():
-    assert _run_oracle(2) > 0.99  # two boxes: about 10 s
+    assert oracle_total("packing-boxes", 2) > 0.99  # two boxes: about 10 s
 
 
 def test_same_seed_same_scene():

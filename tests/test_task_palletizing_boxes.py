@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import lerobot_transporter.envs  # noqa: F401  (registers ravens/<task>)
-from _helpers import run_oracle
+from _helpers import FakeEnv, run_oracle
 from lerobot_transporter import geometry as g
 from lerobot_transporter.envs.tasks.base import Goal, object_points
 from lerobot_transporter.envs.tasks.palletizing_boxes import (
@@ -23,17 +23,6 @@ TASK = "ravens/palletizing-boxes"
 IDENT = np.array([0.0, 0.0, 0.0, 1.0])
 
 
-class FakeWorld:
-    def __init__(self):
-        self.poses = {}
-
-    def get_pose(self, body):
-        return self.poses[body]
-
-
-class FakeEnv:
-    def __init__(self):
-        self.world = FakeWorld()
 
 
 def test_stack_is_18_boxes_in_transposed_layers_inside_the_zone():

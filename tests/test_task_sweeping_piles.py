@@ -17,22 +17,12 @@ from lerobot_transporter.envs.tasks.sweeping_piles import (
     SweepingPiles,
     zone_bars,
 )
+from _helpers import FakeEnv
 
 TASK = "ravens/sweeping-piles"
 ZONE = (np.array([0.5, -0.25, 0.0]), g.quat_from_yaw(0.3))
 
 
-class FakeWorld:
-    def __init__(self):
-        self.poses = {}
-
-    def get_pose(self, body):
-        return self.poses[body]
-
-
-class FakeEnv:
-    def __init__(self):
-        self.world = FakeWorld()
 
 
 def _task(n=N_BLOCKS):

@@ -5,19 +5,9 @@ import pytest
 
 from lerobot_transporter import geometry as g
 from lerobot_transporter.envs.tasks.towers_of_hanoi import TowersOfHanoi, hanoi_moves
+from _helpers import FakeEnv, oracle_total
 
 
-class FakeWorld:
-    def __init__(self):
-        self.poses = {}
-
-    def get_pose(self, body):
-        return self.poses[body]
-
-
-class FakeEnv:
-    def __init__(self):
-        self.world = FakeWorld()
 
 
 PEGS = [(np.array([0.5, y, 0.015]), g.quat_from_yaw(0.0)) for y in (-0.12, 0.0, 0.12)]
@@ -74,30 +64,10 @@ def test_position_tolerance_one_centimetre():
     assert task.reward(env) == pytest.approx(1 / 7)
 
 
-def _run_oracle(seed):
-    import gymnasium as gym
-
-    import lerobot_transporter.envs  # noqa: F401
-
-    env = gym.make("ravens/towers-of-hanoi", heightmap_source="orthographic")
-    try:
-        _, info = env.reset(seed=seed)
-        for _ in range(TowersOfHanoi.max_steps):
-            action = env.unwrapped.oracle_action()
-            if action is None:
-                break
-            _, _, term, trunc, info = env.step(action)
-            if term or trunc:
-                break
-        return info["total_reward"]
-    finally:
-        env.close()
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
 def test_oracle_solves(seed):
-    assert _run_oracle(seed) > 0.99
+    assert oracle_total("towers-of-hanoi", seed) > 0.99
 
 
 def test_same_seed_same_scene():
