@@ -195,7 +195,7 @@ class RavensEnv(gym.Env):
 
     def _observe(self) -> dict[str, Any]:
         from . import cameras
-        from ..fusion import RAVENS_CAMERAS, reconstruct_heightmaps
+        from ..fusion import reconstruct_heightmaps
 
         client = self.world.client
         rng = self._noise_rng if self.camera_noise else None
