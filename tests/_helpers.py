@@ -82,3 +82,19 @@ def oracle_total(task: str, seed: int, mode: str = "train") -> float:
         return run_oracle(env, seed)[0]
     finally:
         env.close()
+
+
+def oracle_failures(env_id: str, seeds) -> list[tuple[int, float, int]]:
+    """(seed, total, steps) of every seed whose oracle episode ends below total reward 0.99."""
+    import gymnasium as gym
+
+    env = gym.make(env_id, heightmap_source="orthographic")
+    try:
+        failures = []
+        for seed in seeds:
+            total, steps, _ = run_oracle(env, seed)
+            if total < 0.99:
+                failures.append((seed, total, steps))
+        return failures
+    finally:
+        env.close()

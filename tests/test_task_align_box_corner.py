@@ -1,13 +1,11 @@
 """align-box-corner: the four corner targets, the reward, the scene and the oracle."""
 
-import time
-
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import lerobot_transporter.envs  # noqa: F401  (registers ravens/<task>)
-from _helpers import SceneEnv, run_oracle, scene_state
+from _helpers import SceneEnv, oracle_failures, run_oracle, scene_state
 from lerobot_transporter import geometry as g
 from lerobot_transporter.envs.tasks.align_box_corner import (
     AlignBoxCorner,
@@ -117,17 +115,18 @@ def test_same_seed_same_scene():
 
 
 
-@pytest.mark.slow
-def test_oracle_several_seeds():
+def test_oracle_few_seeds():
     env = gym.make(TASK, heightmap_source="orthographic")
-    failures, t0 = [], time.perf_counter()
-    seeds = range(0, 30)
     try:
-        for seed in seeds:
-            total, steps, _ = run_oracle(env, seed)
-            if total < 0.99:
-                failures.append((seed, total, steps))
+        for seed in (1, 3):
+            total, steps, info = run_oracle(env, seed)
+            assert total == pytest.approx(1.0, abs=1e-6) and info["is_success"], f"seed {seed}"
+            assert steps <= AlignBoxCorner.max_steps
     finally:
         env.close()
-    print(f"align-box-corner: {(time.perf_counter() - t0) / len(seeds):.2f} s/episode")
+
+
+@pytest.mark.slow
+def test_oracle_several_seeds():
+    failures = oracle_failures(TASK, range(30))
     assert not failures, failures

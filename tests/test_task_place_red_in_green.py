@@ -1,13 +1,11 @@
 """place-red-in-green: the generated bowl, the scene, the reward and the oracle."""
 
-import time
-
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import lerobot_transporter.envs  # noqa: F401  (registers ravens/<task>)
-from _helpers import SceneEnv, run_oracle, scene_state
+from _helpers import SceneEnv, oracle_failures, run_oracle, scene_state
 from lerobot_transporter import geometry as g
 from lerobot_transporter.envs.assets import bowl, meshes
 from lerobot_transporter.envs.tasks.place_red_in_green import N_DISTRACTORS, PlaceRedInGreen
@@ -176,15 +174,5 @@ def test_oracle_one_seed():
 
 @pytest.mark.slow
 def test_oracle_several_seeds():
-    env = gym.make(TASK, heightmap_source="orthographic")
-    failures, t0 = [], time.perf_counter()
-    seeds = range(0, 20)
-    try:
-        for seed in seeds:
-            total, steps, _ = run_oracle(env, seed)
-            if total < 0.99:
-                failures.append((seed, total, steps))
-    finally:
-        env.close()
-    print(f"place-red-in-green: {(time.perf_counter() - t0) / len(seeds):.2f} s/episode")
+    failures = oracle_failures(TASK, range(20))
     assert not failures, failures

@@ -1,13 +1,11 @@
 """stack-block-pyramid: the row goals and their rewards, the scene and the oracle."""
 
-import time
-
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import lerobot_transporter.envs  # noqa: F401  (registers ravens/<task>)
-from _helpers import SceneEnv, run_oracle, scene_state
+from _helpers import SceneEnv, oracle_failures, scene_state
 from lerobot_transporter import geometry as g
 from lerobot_transporter.envs.tasks.stack_block_pyramid import (
     BLOCK_COLORS,
@@ -141,15 +139,5 @@ def test_same_seed_same_scene():
 
 @pytest.mark.slow
 def test_oracle_several_seeds():
-    env = gym.make(TASK, heightmap_source="orthographic")
-    failures, t0 = [], time.perf_counter()
-    seeds = range(0, 20)
-    try:
-        for seed in seeds:
-            total, steps, _ = run_oracle(env, seed)
-            if total < 0.99:
-                failures.append((seed, total, steps))
-    finally:
-        env.close()
-    print(f"stack-block-pyramid: {(time.perf_counter() - t0) / len(seeds):.2f} s/episode")
+    failures = oracle_failures(TASK, range(20))
     assert not failures, failures
