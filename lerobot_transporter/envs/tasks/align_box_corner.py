@@ -86,15 +86,11 @@ class AlignBoxCorner(Task):
         sz = rng.uniform(*BOX_Z_RANGE)
         box_size = np.array([sx, sy, sz])
 
-        marker_pose = self.get_random_pose(env, (sx, sy, 0.0))
-        if marker_pose[0] is None:
-            raise RuntimeError(f"{self.name}: no free space for the corner marker")
+        marker_pose = self.require_random_pose(env, (sx, sy, 0.0), "the corner marker")
         env.world.add_boxes(
             marker_boxes(box_size), marker_pose, (*COLORS["green"], 1.0), category="fixed", name="corner"
         )
-        box_pose = self.get_random_pose(env, box_size)
-        if box_pose[0] is None:
-            raise RuntimeError(f"{self.name}: no free space for the box")
+        box_pose = self.require_random_pose(env, box_size, "the box")
         box = env.world.add_boxes(
             [(tuple(box_size), (0.0, 0.0, 0.0))], box_pose, random_brown(rng),
             mass=BOX_MASS, friction=BOX_FRICTION, name="box",

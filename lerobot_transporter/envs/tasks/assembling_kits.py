@@ -94,9 +94,7 @@ class AssemblingKits(Task):
     def reset(self, env) -> None:
         super().reset(env)
         world = env.world
-        kit_pose = self.get_random_pose(env, KIT_SIZE)
-        if kit_pose[0] is None:
-            raise RuntimeError(f"{self.name}: no free space for the kit")
+        kit_pose = self.require_random_pose(env, KIT_SIZE, "the kit")
         world.add_boxes([(KIT_SIZE, (0.0, 0.0, 0.0))], kit_pose, rgba("brown"), category="fixed", name="kit")
         shapes = [int(s) for s in env.rng.choice(self.shape_ids(), size=len(HOLE_XY), replace=True)]
         hole_z = KIT_SIZE[2] / 2 + kit_shapes.KIT_HOLE_HEIGHT / 2
@@ -111,9 +109,7 @@ class AssemblingKits(Task):
             hole_poses.append((pose[0] + np.array([0.0, 0.0, kit_shapes.KIT_OBJECT_HEIGHT / 2]), pose[1]))
         objects = []
         for k, shape in enumerate(shapes):
-            pose = self.get_random_pose(env, OBJECT_FOOTPRINT)
-            if pose[0] is None:
-                raise RuntimeError(f"{self.name}: no free space for object {k}")
+            pose = self.require_random_pose(env, OBJECT_FOOTPRINT, f"object {k}")
             vis, col, size = kit_shapes.kit_shape_files(shape, kit_shapes.KIT_OBJECT_HEIGHT)
             objects.append(
                 kit_shapes.add_mesh_body(

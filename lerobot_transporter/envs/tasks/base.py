@@ -153,6 +153,13 @@ class Task:
         yaw = float(env.rng.random() * 2 * np.pi)
         return xyz, g.quat_from_yaw(yaw)
 
+    def require_random_pose(self, env, size, what: str):
+        """``get_random_pose``, failing with a clear error naming ``what`` when no space is free."""
+        pose = self.get_random_pose(env, size)
+        if pose[0] is None:
+            raise RuntimeError(f"{self.name}: no free space for {what}")
+        return pose
+
     # ---------------------------------------------------------------- reward
     def is_match(self, pose, target, symmetry: float) -> bool:
         """Pose metric: x, y within ``pos_eps`` and yaw within ``rot_eps`` mod symmetry."""

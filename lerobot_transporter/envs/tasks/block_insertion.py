@@ -54,9 +54,7 @@ class BlockInsertion(Task):
         return centre - g.quat_rotate(quat, ELL_CENTRE)
 
     def sample_pose(self, env, yaw: float | None = None):
-        centre, quat = self.get_random_pose(env, FOOTPRINT)
-        if centre is None:
-            raise RuntimeError(f"{self.name}: no free space for the block or fixture")
+        centre, quat = self.require_random_pose(env, FOOTPRINT, "the block or fixture")
         if yaw is not None:
             quat = g.quat_from_yaw(yaw)
         return self._origin_from_centre(centre, quat), quat
@@ -109,9 +107,7 @@ class BlockInsertionSixDof(BlockInsertion):
     sixdof = True
 
     def fixture_pose(self, env):
-        pos, quat = self.get_random_pose(env, FOOTPRINT)
-        if pos is None:
-            raise RuntimeError(f"{self.name}: no free space for the fixture")
+        pos, quat = self.require_random_pose(env, FOOTPRINT, "the fixture")
         z = env.rng.uniform(0, 0.1) + 0.03 + 0.02
         roll, pitch = env.rng.uniform(-np.pi / 4, np.pi / 4, size=2)
         quat = g.quat_from_euler(roll, pitch, g.yaw_from_quat(quat))

@@ -124,9 +124,7 @@ class ManipulatingRope(Task):
     def reset(self, env) -> None:
         super().reset(env)
         world = env.world
-        square_pose = self.get_random_pose(env, (ROPE_LENGTH, ROPE_LENGTH, 0.0))
-        if square_pose[0] is None:
-            raise RuntimeError(f"{self.name}: no free space for the square")
+        square_pose = self.require_random_pose(env, (ROPE_LENGTH, ROPE_LENGTH, 0.0), "the square")
         self.square_pose = square_pose
         self.square = world.add_boxes(
             square_bars(),
@@ -137,9 +135,7 @@ class ManipulatingRope(Task):
             size=(ROPE_LENGTH, ROPE_LENGTH, SQUARE_HEIGHT),
             collision=False,
         )
-        start, _ = self.get_random_pose(env, (0.1, 0.1, 0.1))
-        if start is None:
-            raise RuntimeError(f"{self.name}: no free space for the rope")
+        start, _ = self.require_random_pose(env, (0.1, 0.1, 0.1), "the rope")
         self.beads = add_rope(world, start[:2], start[2])
         ident = np.array([0.0, 0.0, 0.0, 1.0])
         self.goals.append(

@@ -97,12 +97,6 @@ class PlaceRedInGreen(Task):
     #: 3 bowls + 3 red blocks + 10 distractors.
     max_objects = 16
 
-    def _pose(self, env, size, what: str):
-        pose = self.get_random_pose(env, size)
-        if pose[0] is None:
-            raise RuntimeError(f"{self.name}: no free space for {what}")
-        return pose
-
     def add_block(self, env, pose, color: str, name: str) -> int:
         return env.world.add_boxes(
             [(BLOCK_SIZE, (0.0, 0.0, 0.0))], pose, (*COLORS[color], 1.0),
@@ -117,12 +111,12 @@ class PlaceRedInGreen(Task):
 
         bowl_poses = []
         for i in range(n_bowls):
-            pose = self._pose(env, BOWL_FOOTPRINT, "a green bowl")
+            pose = self.require_random_pose(env, BOWL_FOOTPRINT, "a green bowl")
             add_bowl(env, pose, (*COLORS["green"], 1.0), fixed=True, name=f"green_bowl_{i}")
             bowl_poses.append(pose)
         blocks = []
         for i in range(n_blocks):
-            pose = self._pose(env, BLOCK_SIZE, "a red block")
+            pose = self.require_random_pose(env, BLOCK_SIZE, "a red block")
             blocks.append(self.add_block(env, pose, "red", f"red_block_{i}"))
 
         n_distractors = tries = 0

@@ -79,15 +79,11 @@ class StackBlockPyramid(Task):
 
     def reset(self, env) -> None:
         super().reset(env)
-        base_pose = self.get_random_pose(env, BASE_FOOTPRINT)
-        if base_pose[0] is None:
-            raise RuntimeError(f"{self.name}: no free space for the base")
+        base_pose = self.require_random_pose(env, BASE_FOOTPRINT, "the base")
         add_base(env, base_pose)
         blocks = []
         for i, color in enumerate(BLOCK_COLORS):
-            pose = self.get_random_pose(env, BLOCK_SIZE)
-            if pose[0] is None:
-                raise RuntimeError(f"{self.name}: no free space for block {i}")
+            pose = self.require_random_pose(env, BLOCK_SIZE, f"block {i}")
             blocks.append(
                 env.world.add_boxes(
                     [(BLOCK_SIZE, (0.0, 0.0, 0.0))], pose, (*COLORS[color], 1.0),

@@ -150,9 +150,7 @@ class SweepingPiles(Task):
     def reset(self, env) -> None:
         super().reset(env)
         world = env.world
-        zone_pose = self.get_random_pose(env, (ZONE_OUTER, ZONE_OUTER, 0.0))
-        if zone_pose[0] is None:
-            raise RuntimeError(f"{self.name}: no free space for the zone")
+        zone_pose = self.require_random_pose(env, (ZONE_OUTER, ZONE_OUTER, 0.0), "the zone")
         self.zone_pose = zone_pose
         self.zone = world.add_boxes(
             zone_bars(),

@@ -140,9 +140,7 @@ class TowersOfHanoi(Task):
 
     def reset(self, env) -> None:
         super().reset(env)
-        stand_pose = self.get_random_pose(env, STAND_SIZE)
-        if stand_pose[0] is None:
-            raise RuntimeError(f"{self.name}: no free space for the stand")
+        stand_pose = self.require_random_pose(env, STAND_SIZE, "the stand")
         self._add_stand(env, stand_pose)
         top = SLAB_SIZE[2] / 2  # slab top in the stand frame
         rest_z = top + DISK_THICKNESS / 2
