@@ -67,6 +67,77 @@ def evaluate(ckpt: Path, task: str, args, seed: int, n: int, out: Path) -> float
     return float(json.loads((out / "eval_info.json").read_text())["overall"]["avg_sum_reward"])
 
 
+def pose_errors(ckpt: Path, task: str, args, seed: int, n: int) -> dict[str, float]:
+    """Mean absolute errors of the first place pose the policy predicts vs the oracle's, over
+    ``n`` episodes from ``seed``: z [mm] and yaw, roll, pitch [deg] (``labels.se3_pose_errors``)."""
+    import math
+
+    import gymnasium as gym
+    import torch
+
+    from lerobot_transporter.envs import gym_id
+    from lerobot_transporter.policy.labels import se3_pose_errors
+    from lerobot_transporter.viz.qmaps import compute_qmaps_single
+    from lerobot_transporter.viz.wrapper import load_policy, split_observation
+
+    policy = load_policy(str(ckpt), device=args.device)
+    env = gym.make(gym_id(task), heightmap_source=args.heightmap_source, mode="test")
+    errs = {"z": [], "yaw": [], "roll": [], "pitch": []}
+    try:
+        for i in range(n):
+            obs, _ = env.reset(seed=seed + i)
+            target = torch.as_tensor(env.unwrapped.oracle_action(), dtype=torch.float64)[None]
+            color, height, _, _ = split_observation(obs)
+            pred = torch.as_tensor(compute_qmaps_single(policy, color, height).action, dtype=torch.float64)[None]
+            for k, v in se3_pose_errors(pred, target).items():
+                errs[k].append(float(v[0]))
+    finally:
+        env.close()
+    scale = {"z": 1000.0, "yaw": 180 / math.pi, "roll": 180 / math.pi, "pitch": 180 / math.pi}
+    return {k: round(scale[k] * sum(v) / len(v), 2) for k, v in errs.items()}
+
+
+def write_table(results: list[dict], args, argv, eval_steps) -> None:
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    settings = (f"{args.steps} steps, batch {args.batch_size}, width divisor {args.width_divisor}, lr {args.lr}, "
+                f"{args.heightmap_source} heightmaps, checkpoints {eval_steps} validated on {args.val_episodes} "
+                f"episodes (seeds {args.val_seed}+), best tested on {args.test_episodes} episodes (seeds 1000+), "
+                f"device {args.device}")
+    command = "python benchmarks/sample_efficiency.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    for r in results:
+        r.setdefault("command", command)
+        r.setdefault("settings", settings)
+    args.out.with_suffix(".json").write_text(json.dumps(results, indent=1) + "\n")
+    commands = list(dict.fromkeys((r["command"], r["settings"]) for r in results))
+    lines = ["Commands (rows accumulate across runs; each row names its command):", ""]
+    lines += [f"{i + 1}. `{c}`: {st}." for i, (c, st) in enumerate(commands)]
+    lines += [
+        "",
+        "| task | demos | test mean total reward x100 | paper | best checkpoint | validation by checkpoint | train s | command |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        paper = PAPER.get(r["task"])
+        ref = paper[DEMO_COUNTS.index(r["demos"])] if paper and r["demos"] in DEMO_COUNTS else "-"
+        vals = ", ".join(f"{s}: {100 * v:.1f}" for s, v in r["val"].items())
+        lines.append(f"| {r['task']} | {r['demos']} | {100 * r['test']:.1f} | {ref} | {r['best_step']} | {vals} | {r['train_s']} | {commands.index((r['command'], r['settings'])) + 1} |")
+    se3 = [r for r in results if "mae" in r]
+    if se3:
+        lines += [
+            "",
+            f"Place-pose mean absolute error of the best checkpoint's first action vs the oracle's, on the first "
+            f"{args.test_episodes} test seeds (paper appendix, 1000 demos: roll/pitch 3-4 deg, yaw about 10 deg):",
+            "",
+            "| task | demos | z mm | roll deg | pitch deg | yaw deg |",
+            "|---|---|---|---|---|---|",
+        ]
+        for r in se3:
+            m = r["mae"]
+            lines.append(f"| {r['task']} | {r['demos']} | {m['z']} | {m['roll']} | {m['pitch']} | {m['yaw']} |")
+    args.out.write_text("\n".join(lines) + "\n")
+    print("\n".join(lines), flush=True)
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--tasks", nargs="*", default=["block-insertion", "place-red-in-green", "align-box-corner"])
@@ -97,7 +168,10 @@ def main(argv=None) -> None:
         ap.error(f"--eval-steps: {max(eval_steps)} is beyond --steps {args.steps}")
     save_every = args.save_every or __import__("math").gcd(*eval_steps)
 
-    results = []
+    # Rows accumulate across invocations (keyed by task and demo count): a rerun replaces its
+    # own rows and keeps the others, so the protocol can be run in pieces.
+    previous = json.loads(args.out.with_suffix(".json").read_text()) if args.out.with_suffix(".json").is_file() else []
+    results = [r for r in previous if not (r["task"] in args.tasks and r["demos"] in args.demos)]
     for task in args.tasks:
         demo_root = args.workdir / task / "demos"
         # One recording per task: datasets with fewer demos use its first n episodes.
@@ -125,28 +199,13 @@ def main(argv=None) -> None:
             best = max(val, key=lambda s: (val[s], -s))
             ckpt = train_dir / "checkpoints" / f"{best:06d}" / "pretrained_model"
             test = evaluate(ckpt, task, args, 1000, args.test_episodes, run_dir / "test")
-            row = {"task": task, "demos": n, "val": val, "best_step": best, "test": test, "train_s": round(train_s, 1)}
+            row = {"task": task, "demos": n, "val": val, "best_step": best, "test": test, "train_s": round(train_s, 1),
+                   "checkpoint": str(ckpt)}
+            if task == "block-insertion-sixdof":
+                row["mae"] = pose_errors(ckpt, task, args, 1000, args.test_episodes)
             results.append(row)
             print(json.dumps(row), flush=True)
-
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.with_suffix(".json").write_text(json.dumps(results, indent=1) + "\n")
-    lines = [
-        f"Command: `python benchmarks/sample_efficiency.py {' '.join(argv if argv is not None else sys.argv[1:])}`",
-        f"Settings: {args.steps} steps, batch {args.batch_size}, width divisor {args.width_divisor}, lr {args.lr}, "
-        f"{args.heightmap_source} heightmaps, checkpoints {eval_steps} validated on {args.val_episodes} episodes "
-        f"(seeds {args.val_seed}+), best tested on {args.test_episodes} episodes (seeds 1000+), device {args.device}.",
-        "",
-        "| task | demos | test mean total reward x100 | paper | best checkpoint | validation by checkpoint | train s |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for r in results:
-        paper = PAPER.get(r["task"])
-        ref = paper[DEMO_COUNTS.index(r["demos"])] if paper and r["demos"] in DEMO_COUNTS else "-"
-        vals = ", ".join(f"{s}: {100 * v:.1f}" for s, v in r["val"].items())
-        lines.append(f"| {r['task']} | {r['demos']} | {100 * r['test']:.1f} | {ref} | {r['best_step']} | {vals} | {r['train_s']} |")
-    args.out.write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+            write_table(results, args, argv, eval_steps)
 
 
 if __name__ == "__main__":

@@ -69,3 +69,70 @@ def test_lerobot_train_smoke_and_reload(tmp_path):
     assert policy.config.input_features["observation.heightmap"].shape == (1, H, W)
     batch = {"observation.images.color": torch.rand(1, 3, H, W), "observation.heightmap": torch.rand(1, H, W) * 30}
     assert policy.select_action(batch).shape == (1, 14)
+
+
+# A stand-in for the Hub: huggingface_hub.HfApi's two calls that LeRobot's push uses
+# (create_repo, upload_folder; plus the card's validate-yaml request) copy the folder LeRobot prepared into a local directory. The Hub
+# itself is not reachable from this machine, so this exercises everything up to the network call.
+_FAKE_HUB = r"""
+import fnmatch, shutil, sys, types
+from pathlib import Path
+import huggingface_hub
+
+HUB = Path(sys.argv.pop(1))
+
+def create_repo(self, repo_id, **kw):
+    (HUB / repo_id).mkdir(parents=True, exist_ok=True)
+    return types.SimpleNamespace(repo_id=repo_id)
+
+def upload_folder(self, repo_id, folder_path, allow_patterns=None, ignore_patterns=None, **kw):
+    allow = [allow_patterns] if isinstance(allow_patterns, str) else allow_patterns
+    ignore = [ignore_patterns] if isinstance(ignore_patterns, str) else (ignore_patterns or [])
+    for f in Path(folder_path).rglob("*"):
+        rel = f.relative_to(folder_path).as_posix()
+        if f.is_file() and (allow is None or any(fnmatch.fnmatch(rel, p) for p in allow)) \
+                and not any(fnmatch.fnmatch(rel, p) for p in ignore):
+            (HUB / repo_id / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(f, HUB / repo_id / rel)
+    url = types.SimpleNamespace(url=f"https://huggingface.co/{repo_id}")
+    return types.SimpleNamespace(repo_url=url, commit_url=url.url, oid="local")
+
+huggingface_hub.HfApi.create_repo = create_repo
+huggingface_hub.HfApi.upload_folder = upload_folder
+# the model card's metadata check is a Hub API call too (validate-yaml)
+huggingface_hub.RepoCard.validate = lambda self, repo_type=None: None
+from lerobot.scripts.lerobot_train import main
+sys.argv[0] = "lerobot-train"
+main()
+"""
+
+
+def test_lerobot_train_push_to_hub_uses_lerobots_push(tmp_path):
+    """``--policy.push_to_hub=true --policy.repo_id=...``: LeRobot's own push uploads a folder
+    that loads back as the same policy (weights, config, both processors, model card)."""
+    root = tmp_path / "data"
+    _make_dataset(root)
+    out, hub = tmp_path / "train", tmp_path / "hub"
+    env = dict(os.environ, HF_HUB_OFFLINE="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    cmd = [sys.executable, "-c", _FAKE_HUB, str(hub), "--dataset.repo_id=local/transporter_tiny",
+           f"--dataset.root={root}", *POLICY_ARGS, "--policy.push_to_hub=true", "--policy.repo_id=alice/transporter_tiny",
+           "--num_workers=0", "--steps=1", "--batch_size=1", "--env_eval_freq=0", "--save_freq=1",
+           "--wandb.enable=false", f"--output_dir={out}"]
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-5000:]
+    assert "Model pushed to https://huggingface.co/alice/transporter_tiny" in proc.stdout + proc.stderr
+    pushed = hub / "alice/transporter_tiny"
+    for name in ("config.json", "model.safetensors", "train_config.json", "README.md",
+                 "policy_preprocessor.json", "policy_postprocessor.json"):
+        assert (pushed / name).is_file(), name
+    assert "transporter" in (pushed / "README.md").read_text()
+
+    from safetensors.torch import load_file
+
+    from lerobot_transporter.policy.modeling_transporter import TransporterPolicy
+
+    local = load_file(out / "checkpoints" / "last" / "pretrained_model" / "model.safetensors")
+    remote = load_file(pushed / "model.safetensors")
+    assert local.keys() == remote.keys() and all(torch.equal(local[k], remote[k]) for k in local)
+    policy = TransporterPolicy.from_pretrained(pushed)  # what --policy.path=alice/... downloads
+    assert policy.config.repo_id == "alice/transporter_tiny" and policy.config.image_shape == (H, W)

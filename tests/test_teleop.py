@@ -198,6 +198,44 @@ def test_appends_to_oracle_dataset_and_resumes_seeds(tmp_path):
         s2.close()
 
 
+def test_oracle_recorder_appends_to_teleop_dataset(tmp_path):
+    """The reverse direction: ravens-record tops up a dataset that teleop created, keeps the
+    teleop seed counter, resumes with its own settings and refuses other frame settings."""
+    from lerobot_transporter.datasets.recorder import record
+    from lerobot_transporter.datasets.writer import RecordingRefused, read_manifest
+
+    root = tmp_path / "bi"
+    s = TeleopSession(TASK, root, "local/bi", "alice", **FAST)
+    try:
+        pick_px, place_px, yaw = oracle_clicks(s)
+        s.pick(*pick_px)
+        s.place(*place_px, yaw)
+        s.save()
+    finally:
+        s.close()
+    with pytest.raises(RecordingRefused, match="heightmap_source"):
+        record(TASK, 1, root, "local/bi", heightmap_source="cameras", progress=False)
+    r = record(TASK, 1, root, "local/bi", heightmap_source="orthographic", progress=False, commit_every=1)
+    assert (r.episodes, r.added) == (2, 1)
+    m = read_manifest(root)
+    assert m["identity"]["source"] == "teleop"  # the dataset's own identity is unchanged
+    assert m["source_identity"]["oracle"]["seed_split"] == "train"
+    assert m["progress"]["teleop_next_seed_index"] == 1 and m["progress"]["next_seed_index"] >= 1
+    # resume: a second oracle episode; different oracle settings on resume are refused
+    record(TASK, 2, root, "local/bi", heightmap_source="orthographic", progress=False, commit_every=1)
+    with pytest.raises(RecordingRefused, match="keep_failures"):
+        record(TASK, 3, root, "local/bi", heightmap_source="orthographic", progress=False, keep_failures=True)
+    ds = load(root, "local/bi")
+    assert list(ds.meta.episodes["ravens/source"]) == ["teleop", "oracle", "oracle"]
+    seeds = list(ds.meta.episodes["ravens/seed"])
+    assert seeds[0] == TELEOP_FIRST_SEED and len(set(seeds)) == 3
+    s2 = TeleopSession(TASK, root, "local/bi", "bob", **FAST)  # teleop still appends, next seed
+    try:
+        assert s2.seed == TELEOP_FIRST_SEED + 1
+    finally:
+        s2.close()
+
+
 # ----------------------------------------------------------------------------- HTTP API
 def _files(area: Path) -> set[str]:
     return {p.relative_to(area).as_posix() for p in area.rglob("*") if p.is_file()}

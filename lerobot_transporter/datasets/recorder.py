@@ -38,7 +38,7 @@ from typing import Callable
 import numpy as np
 
 from .features import build_features, episode_frames
-from .writer import DemoWriter, EpisodeMeta, RecordingRefused
+from .writer import COMPAT_KEYS, DemoWriter, EpisodeMeta, RecordingRefused
 
 logger = logging.getLogger(__name__)
 
@@ -214,7 +214,10 @@ def record(
         "keep_failures": bool(keep_failures),
         "source": "oracle",
     }
-    writer = DemoWriter.open(root, repo_id, features, identity, overwrite=overwrite, command=command)
+    # Appends to any dataset of the same task and frame settings (e.g. one the teleop recorder
+    # created); this recorder's own settings (seeds, shard) must match when it resumes.
+    writer = DemoWriter.open(root, repo_id, features, identity, overwrite=overwrite, command=command,
+                             compat_keys=COMPAT_KEYS)
     t_start = time.perf_counter()
     next_index = int(writer.progress.get("next_seed_index", first_index))
     result = RecordResult(Path(writer.root), writer.num_episodes, 0, 0, 0, 0.0, 0.0, 0.0, writer.repaired)
@@ -278,7 +281,7 @@ def record(
     def do_commit() -> None:
         nonlocal last_commit, committed_once, kept_pending
         t0 = time.perf_counter()
-        writer.commit(progress={"next_seed_index": pending_index})
+        writer.commit(progress={**writer.progress, "next_seed_index": pending_index})
         result.commit_s += time.perf_counter() - t0
         last_commit = time.perf_counter()
         committed_once = True

@@ -95,6 +95,12 @@ class EpisodeMeta:
 
 
 # ------------------------------------------------------------------------------------ helpers
+#: Identity keys that decide whether two recordings can share one dataset (the frames they
+#: produce have the same meaning). The other identity keys are one source's recording
+#: settings (seed range, shard, ...), checked only when that source resumes.
+COMPAT_KEYS = ("task", "task_description", "heightmap_source", "include_cameras")
+
+
 def _atomic_write_bytes(path: Path, data: bytes) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
@@ -242,7 +248,16 @@ class DemoWriter:
         identity: dict,
         overwrite: bool = False,
         command: str | None = None,
+        compat_keys: tuple[str, ...] | None = None,
     ) -> "DemoWriter":
+        """Create ``root`` or reopen it for appending.
+
+        With ``compat_keys=None`` an existing dataset must have been created with exactly
+        ``identity``. With ``compat_keys`` (e.g. ``COMPAT_KEYS``) only those keys must match the
+        dataset's identity, so a second source (the oracle recorder on a teleop dataset) can
+        append; the rest of ``identity`` is that source's settings, kept in the manifest under
+        ``source_identity[identity["source"]]`` and checked when the same source resumes.
+        """
         root = Path(root).expanduser().absolute()
         _check_writable(root)
         fingerprint = features_fingerprint(features)
@@ -265,7 +280,7 @@ class DemoWriter:
                     "(datasets only) or choose another --root."
                 )
             else:
-                cls._check_compatible(root, manifest, features, fingerprint, identity)
+                cls._check_compatible(root, manifest, features, fingerprint, identity, compat_keys)
                 actions = repair(root, manifest)
                 for a in actions:
                     logger.warning("repair %s: %s", root, a)
@@ -280,13 +295,29 @@ class DemoWriter:
         return w
 
     @staticmethod
-    def _check_compatible(root: Path, manifest: dict, features: dict, fingerprint: str, identity: dict) -> None:
+    def _check_compatible(root: Path, manifest: dict, features: dict, fingerprint: str, identity: dict,
+                          compat_keys: tuple[str, ...] | None = None) -> None:
         if manifest.get("format") != MANIFEST_FORMAT:
             raise RecordingRefused(f"root {root}: unknown manifest format {manifest.get('format')!r}")
         old = manifest.get("identity", {})
+        if compat_keys is None:
+            keys = sorted(set(old) | set(identity))
+        else:
+            keys = list(compat_keys)
+            source = identity.get("source")
+            settings = {k: v for k, v in identity.items() if k not in compat_keys}
+            if old.get("source") == source:
+                prev = {k: v for k, v in old.items() if k not in compat_keys}
+            else:
+                prev = manifest.get("source_identity", {}).get(source)
+            if prev is not None:
+                keys += sorted(set(prev) | set(settings))
+                old = {**{k: old.get(k) for k in compat_keys}, **prev}
+            elif manifest.get("identity", {}).get("source") != source:
+                manifest.setdefault("source_identity", {})[source] = settings
         diffs = [
             f"  {k}: existing {old.get(k)!r} != requested {identity.get(k)!r}"
-            for k in sorted(set(old) | set(identity))
+            for k in keys
             if old.get(k) != identity.get(k)
         ]
         if diffs:
@@ -466,4 +497,4 @@ class DemoWriter:
         self.discard_pending()
 
 
-__all__ = ["DemoWriter", "EpisodeMeta", "RecordingRefused", "repair", "read_manifest", "MANIFEST_PATH"]
+__all__ = ["COMPAT_KEYS", "DemoWriter", "EpisodeMeta", "RecordingRefused", "repair", "read_manifest", "MANIFEST_PATH"]

@@ -65,14 +65,12 @@ from typing import Any
 import numpy as np
 
 from .. import schema
+from ..datasets.writer import COMPAT_KEYS  # identity keys that must agree to share a dataset
 from ..geometry import pix_to_xyz, quat_from_yaw
 
 TELEOP_FIRST_SEED = 5_000_000
 TELEOP_SEED_END = 6_000_000
 PROGRESS_KEY = "teleop_next_seed_index"
-#: Identity keys that decide whether two recordings can share one dataset (the frames they
-#: produce have the same meaning). Other identity keys are recording settings.
-COMPAT_KEYS = ("task", "task_description", "heightmap_source", "include_cameras")
 #: A pick on a pixel lower than this (mm above the table) is refused: nothing to pick there.
 MIN_PICK_HEIGHT_MM = 2.0
 ROTATION_STEP_DEG = 10.0
