@@ -227,6 +227,25 @@ def test_fast_correlations_match_reference():
         assert (fn(key, kernel) - ref).abs().max() <= 1e-4 * scale
 
 
+def test_fft_correlation_gradients_match_reference():
+    """The FFT correlation's hand-written backward gives autograd's gradients of the
+    straightforward loop (float64 gradcheck, then float32 against the reference)."""
+    g = torch.Generator().manual_seed(1)
+    key = torch.randn(2, 2, 12, 10, generator=g, dtype=torch.float64, requires_grad=True)
+    kernel = torch.randn(2, 3, 2, 5, 4, generator=g, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(correlate_fft, (key, kernel))
+    key32 = torch.randn(2, 3, 40, 32, generator=g).requires_grad_()
+    ker32 = torch.randn(2, 4, 3, 9, 9, generator=g).requires_grad_()
+    weight = torch.randn(2, 4, 32, 24, generator=g)
+    grads = []
+    for fn in (correlate_reference, correlate_fft):
+        (fn(key32, ker32) * weight).sum().backward()
+        grads.append((key32.grad.clone(), ker32.grad.clone()))
+        key32.grad = ker32.grad = None
+    for ref, fast in zip(grads[0], grads[1]):
+        assert (fast - ref).abs().max() <= 1e-4 * ref.abs().max()
+
+
 def test_transport_implementations_agree_in_policy():
     cfg = tiny_config()
     policy = TransporterPolicy(cfg)

@@ -183,17 +183,52 @@ def correlate_grouped(key: Tensor, kernel: Tensor) -> Tensor:
     return out.view(B, n, *out.shape[-2:])
 
 
+class _FFTCorrelation(torch.autograd.Function):
+    """'VALID' cross-correlation through real FFTs of the key's size, with a hand-written
+    backward that stays in real FFTs too (autograd's own backward of ``rfft2`` with zero
+    padding runs complex full-size FFTs of the padded kernels, a third of a CPU training step
+    at 1/8 width).
+
+    Forward: ``out[b,n] = irfft2(sum_c K[b,c] conj(Q[b,n,c]))`` cropped to the valid window, with
+    ``K = rfft2(key)`` and ``Q = rfft2(kernel)`` zero-padded to the key's size. Neither the
+    forward nor the gradients wrap around: every index they use stays inside the key.
+    Backward, with ``G = rfft2(grad)`` (grad zero-padded to the key's size):
+    ``grad_key = irfft2(sum_n G[b,n] Q[b,n,c])`` (the full convolution of grad with the kernel)
+    and ``grad_kernel = irfft2(K[b,c] conj(G[b,n]))`` cropped to the kernel's size.
+    """
+
+    @staticmethod
+    def forward(ctx, key: Tensor, kernel: Tensor) -> Tensor:
+        kh, kw = kernel.shape[-2:]
+        Hk, Wk = key.shape[-2:]
+        fk = torch.fft.rfft2(key, s=(Hk, Wk))  # (B, C, Hk, Wk//2+1)
+        fq = torch.fft.rfft2(kernel, s=(Hk, Wk))  # (B, n, C, ...)
+        prod = torch.einsum("bcij,bncij->bnij", fk, fq.conj())
+        out = torch.fft.irfft2(prod, s=(Hk, Wk))[..., : Hk - kh + 1, : Wk - kw + 1]
+        ctx.save_for_backward(fk, fq)
+        ctx.shapes = (Hk, Wk, kh, kw)
+        return out.contiguous()
+
+    @staticmethod
+    def backward(ctx, grad: Tensor):
+        fk, fq = ctx.saved_tensors
+        Hk, Wk, kh, kw = ctx.shapes
+        fg = torch.fft.rfft2(grad, s=(Hk, Wk))  # (B, n, Hk, Wk//2+1)
+        grad_key = grad_kernel = None
+        if ctx.needs_input_grad[0]:
+            grad_key = torch.fft.irfft2(torch.einsum("bnij,bncij->bcij", fg, fq), s=(Hk, Wk))
+        if ctx.needs_input_grad[1]:
+            prod = torch.einsum("bcij,bnij->bncij", fk, fg.conj())
+            grad_kernel = torch.fft.irfft2(prod, s=(Hk, Wk))[..., :kh, :kw].contiguous()
+        return grad_key, grad_kernel
+
+
 def correlate_fft(key: Tensor, kernel: Tensor) -> Tensor:
     """Cross-correlation through real FFTs of the key's size (no wrap-around inside the VALID
-    window); channels summed in the frequency domain. Computed in float32 or better."""
-    B, n, C, kh, kw = kernel.shape
-    Hk, Wk = key.shape[-2:]
+    window); channels summed in the frequency domain; backward in real FFTs as well
+    (``_FFTCorrelation``). Computed in float32 or better."""
     dtype = key.dtype if key.dtype == torch.float64 else torch.float32
-    fk = torch.fft.rfft2(key.to(dtype), s=(Hk, Wk))  # (B, C, Hk, Wk//2+1)
-    fq = torch.fft.rfft2(kernel.to(dtype), s=(Hk, Wk))  # (B, n, C, ...)
-    prod = torch.einsum("bcij,bncij->bnij", fk, fq.conj())
-    out = torch.fft.irfft2(prod, s=(Hk, Wk))
-    return out[..., : Hk - kh + 1, : Wk - kw + 1].to(key.dtype)
+    return _FFTCorrelation.apply(key.to(dtype), kernel.to(dtype)).to(key.dtype)
 
 
 CORRELATIONS = {"reference": correlate_reference, "grouped": correlate_grouped, "fft": correlate_fft}
