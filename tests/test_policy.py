@@ -392,3 +392,42 @@ def test_final_observation_frames_carry_no_loss():
     assert info["action_frames"] == 2.0
     assert torch.allclose(loss_two, (per[0] + per[2]) / 2, rtol=1e-5)
     assert not torch.allclose(loss_two, loss_all)
+
+
+# --------------------------------------------------------------------------------------
+# Inference precision and memory layout
+# --------------------------------------------------------------------------------------
+
+
+def test_inference_layout_matches_training_layout():
+    """Without autograd the FCNs run channels-last (faster on CPU); same numbers as NCHW."""
+    from lerobot_transporter.policy.networks import ResNet43_8s
+
+    torch.manual_seed(0)
+    net = ResNet43_8s(6, 3, widths=tuple(max(1, w // 16) for w in (64, 64, 128, 256, 512, 256, 128, 64, 16)))
+    x = torch.rand(2, 6, 48, 40)
+    y_grad = net(x)  # grad mode: NCHW
+    with torch.no_grad():
+        y_inf = net(x)
+    assert y_inf.is_contiguous() and y_inf.shape == y_grad.shape
+    assert (y_inf - y_grad.detach()).abs().max() <= 1e-5 * y_grad.abs().max().clamp_min(1e-6)
+
+
+def test_bfloat16_inference_runs_the_fcns_in_bfloat16():
+    with pytest.raises(ValueError, match="inference_dtype"):
+        tiny_config(inference_dtype="float16")
+    cfg = tiny_config(inference_dtype="bfloat16")
+    torch.manual_seed(0)
+    policy = TransporterPolicy(cfg).eval()
+    seen = []
+    policy.attention.register_forward_hook(lambda m, i, o: seen.append(o.dtype))
+    batch = random_batch(cfg, 2)
+    del batch["action"]
+    a16 = policy.select_action(batch)
+    assert seen == [torch.bfloat16]
+    assert a16.dtype == torch.float32 and a16.shape == (2, 14) and torch.isfinite(a16).all()
+    policy.config.inference_dtype = "float32"
+    a32 = policy.select_action(batch)
+    assert seen[-1] == torch.float32
+    # same decisions up to a few pixels (a near-tie can flip an argmax in bfloat16)
+    assert (a16[:, [0, 1]] - a32[:, [0, 1]]).abs().max() <= 3 * cfg.pixel_size + 1e-6

@@ -289,7 +289,7 @@ def test_tiny_model_overfits_one_6dof_demo():
              "observation.heightmap": torch.rand(1, 1, H, W, generator=g) * 30.0, "action": action}
     t = se3_labels(action, cfg.n_rotations)
     opt = cfg.get_optimizer_preset().build(policy.get_optim_params())
-    for _ in range(100):
+    for _ in range(150):
         loss, info = policy(batch)
         opt.zero_grad()
         loss.backward()

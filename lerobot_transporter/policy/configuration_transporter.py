@@ -48,6 +48,11 @@ class TransporterConfig(PreTrainedConfig):
         correlation: implementation of the 36-rotation cross-correlation: "fft" (default,
             fastest on CPU), "grouped" (one grouped conv2d) or "reference" (loop over
             samples and rotations). All give the same numbers up to float rounding.
+        inference_dtype: precision of the FCNs in ``select_action``: "float32" (default) or
+            "bfloat16" (autocast on CPU/CUDA; the correlations stay float32). bfloat16 is 2-3x
+            faster on CPUs with AMX/AVX512-BF16 (benchmarks/results/policy_speed.md); its
+            argmax can differ from float32's by a pixel or a bin. Training is unaffected.
+            (LeRobot's ``--policy.use_amp=true`` autocasts the whole eval loop instead.)
 
     SE(3) place head (the paper's hybrid 6DoF model, facts §3.5)
         place_head: "se2" (default: the SE(2) model, x, y, yaw; place z read from the height
@@ -95,6 +100,7 @@ class TransporterConfig(PreTrainedConfig):
     transport_channels: int = 3
     width_divisor: int = 1
     correlation: str = "fft"
+    inference_dtype: str = "float32"
 
     # SE(3) place head
     place_head: str = "se2"
@@ -129,6 +135,8 @@ class TransporterConfig(PreTrainedConfig):
             raise ValueError(f"height_unit: expected 'mm' or 'm', got {self.height_unit!r}")
         if self.correlation not in ("fft", "grouped", "reference"):
             raise ValueError(f"correlation: expected 'fft', 'grouped' or 'reference', got {self.correlation!r}")
+        if self.inference_dtype not in ("float32", "bfloat16"):
+            raise ValueError(f"inference_dtype: expected 'float32' or 'bfloat16', got {self.inference_dtype!r}")
         if self.crop_size <= 0 or self.crop_size % 8:
             raise ValueError(f"crop_size: expected a positive multiple of 8 px, got {self.crop_size}")
         if self.n_rotations < 1:

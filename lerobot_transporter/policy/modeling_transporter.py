@@ -215,19 +215,23 @@ class TransporterPolicy(PreTrainedPolicy):
         """Random SE(2) transform of images and label pixels (torch's global RNG)."""
         return perturb(raw, p0, p1, rot_sigma=math.radians(self.config.aug_rotation_std_deg))
 
+    def _autocast(self, device: torch.device):
+        """bfloat16 autocast for the FCNs when ``inference_dtype="bfloat16"``, else a no-op."""
+        bf16 = self.config.inference_dtype == "bfloat16" and device.type in ("cpu", "cuda")
+        return torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16)
+
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
         """(B, 1, 14): argmax pick pixel, argmax place pixel + bin -> two world poses."""
         cfg = self.config
         h, w = cfg.image_shape
         raw, height = self.inputs(batch)
-        pick = self.attention(raw).flatten(1).argmax(dim=1)
-        p0 = torch.stack([pick // w, pick % w], dim=1)
-        if cfg.place_head == "se3":
+        with self._autocast(raw.device):
+            pick = self.attention(raw).float().flatten(1).argmax(dim=1)
+            p0 = torch.stack([pick // w, pick % w], dim=1)
             key, kernel = self.transport.features(raw, p0)
-            place = self.transport.logits(key, kernel).flatten(1).argmax(dim=1)
-        else:
-            place = self.transport(raw, p0).flatten(1).argmax(dim=1)
+        key, kernel = key.float(), kernel.float()
+        place = self.transport.logits(key, kernel).flatten(1).argmax(dim=1)
         rot = place // (h * w)
         rest = place % (h * w)
         p1 = torch.stack([rest // w, rest % w], dim=1)

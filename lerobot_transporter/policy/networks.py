@@ -89,11 +89,20 @@ class ResNet43_8s(nn.Module):
         return F.interpolate(x, scale_factor=2, mode="bilinear", align_corners=False)
 
     def forward(self, x: Tensor) -> Tensor:
+        # Without autograd (inference) the convolutions run channels-last: oneDNN's NHWC
+        # kernels are 1.5x faster in float32 and several times faster in bfloat16 on this
+        # CPU class (benchmarks/results/policy_speed.md); the numbers are the same up to float
+        # rounding. Training stays NCHW: torch 2.11's CPU backward through this network
+        # aborts ("double free or corruption") with channels-last activations.
+        nhwc = not torch.is_grad_enabled() and x.device.type == "cpu"
+        if nhwc:
+            x = x.contiguous(memory_format=torch.channels_last)
         x = F.relu(self.stem(x))
         x = self.encoder(x)
         x = self.dec1(self._up(x))
         x = self.dec2(self._up(x))
-        return self.head(self._up(x))
+        x = self.head(self._up(x))
+        return x.contiguous() if nhwc else x
 
 
 def scaled_widths(divisor: int) -> tuple[int, ...]:
@@ -260,9 +269,13 @@ class Transport(nn.Module):
         q = F.pad(q, (0, 1, 0, 1)).view(B, n, q.shape[1], self.crop_size + 1, self.crop_size + 1)
         return self.key(x), q
 
+    def logits(self, key: Tensor, kernel: Tensor, correlation: str | None = None) -> Tensor:
+        """Place logits (B, n, H, W) from ``features``' key and kernels."""
+        return CORRELATIONS[correlation or self.correlation](key, kernel)
+
     def forward(self, raw: Tensor, p0: Tensor, correlation: str | None = None) -> Tensor:
         key, kernel = self.features(raw, p0)
-        return CORRELATIONS[correlation or self.correlation](key, kernel)
+        return self.logits(key, kernel, correlation)
 
 
 # --------------------------------------------------------------------------------------
