@@ -11,7 +11,9 @@ disk with the maps only and with the raw cameras. Prints a markdown table.
 from __future__ import annotations
 
 import argparse
+import platform
 import shutil
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -36,6 +38,24 @@ def sim_only(task: str, seeds: list[int], heightmap_source: str, include_cameras
     return dt
 
 
+def render(rows, args, command) -> str:
+    lines = [f"Command: `{command}`", "",
+             f"Machine: {platform.machine()}, {__import__('os').cpu_count()} CPUs, Python {platform.python_version()}; "
+             f"heightmap source: {args.heightmap_source}; episodes per run: {args.episodes}. The writing overhead "
+             "compares recording with 1 worker against simulating the same seeds without writing.", "",
+             "| task | workers | stored | episodes | frames | episodes/h (recording) | sim-only episodes/h | writing overhead | commit s | MB/frame on disk |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for task, k, n, frames, wall, commit_s, sim, bpf, stored in rows:
+        rate = n / wall * 3600
+        if sim == sim:  # not NaN
+            sim_rate = f"{n / sim * 3600:.0f}"
+            over = f"{(wall - sim) / sim * 100:+.0f}%"
+        else:
+            sim_rate, over = "-", "-"
+        lines.append(f"| {task} | {k} | {stored} | {n} | {frames} | {rate:.0f} | {sim_rate} | {over} | {commit_s:.2f} | {bpf / 1e6:.3f} |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--tasks", nargs="+", default=["block-insertion"])
@@ -43,7 +63,9 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", nargs="+", type=int, default=[1, 2])
     ap.add_argument("--heightmap-source", default="orthographic", choices=["orthographic", "cameras"])
     ap.add_argument("--skip-cameras", action="store_true", help="skip the --include-cameras size run")
+    ap.add_argument("--out", type=Path, default=None, help="markdown file, rewritten after every task")
     args = ap.parse_args(argv)
+    command = "HF_HUB_OFFLINE=1 python benchmarks/record_speed.py " + " ".join(argv if argv is not None else sys.argv[1:])
     from lerobot_transporter.datasets.recorder import record, seed_for
 
     # warm imports (lerobot, torch) so they are not charged to the first run
@@ -70,19 +92,13 @@ def main(argv=None) -> int:
                 frames = __import__("json").loads((root / "meta/info.json").read_text())["total_frames"]
                 rows.append((task, 1, res.episodes, frames, res.elapsed_s, res.commit_s, float("nan"),
                              dir_bytes(root) / frames, "maps + 3 raw RGB-D cameras"))
+            table = render(rows, args, command)
+            if args.out:
+                args.out.parent.mkdir(parents=True, exist_ok=True)
+                args.out.write_text(table)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    print(f"\nheightmap source: {args.heightmap_source}; episodes per run: {args.episodes}\n")
-    print("| task | workers | stored | episodes | frames | episodes/h (recording) | sim-only episodes/h | writing overhead | commit s | MB/frame on disk |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
-    for task, k, n, frames, wall, commit_s, sim, bpf, stored in rows:
-        rate = n / wall * 3600
-        if sim == sim:  # not NaN
-            sim_rate = f"{n / sim * 3600:.0f}"
-            over = f"{(wall - sim) / sim * 100:+.0f}%"
-        else:
-            sim_rate, over = "-", "-"
-        print(f"| {task} | {k} | {stored} | {n} | {frames} | {rate:.0f} | {sim_rate} | {over} | {commit_s:.2f} | {bpf / 1e6:.3f} |")
+    print(render(rows, args, command))
     return 0
 
 

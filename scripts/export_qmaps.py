@@ -16,6 +16,7 @@ rows. Example::
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from pathlib import Path
@@ -44,7 +45,8 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     from lerobot_transporter.envs import gym_id
-    from lerobot_transporter.viz.export import qmap_panel, save_png, stack_rows
+    from lerobot_transporter import geometry
+    from lerobot_transporter.viz.export import qmap_panel, result_panel, save_png, stack_rows
     from lerobot_transporter.viz.qmaps import compute_qmaps_single
     from lerobot_transporter.viz.wrapper import load_policy, split_observation
 
@@ -66,13 +68,22 @@ def main(argv: list[str] | None = None) -> int:
         try:
             obs, _ = env.reset(seed=args.seed)
             rows = []
+            total = 0.0
             for t in range(args.steps):
                 color, height, _, _ = split_observation(obs)
                 q = compute_qmaps_single(policy, color, height)
-                rows.append(qmap_panel(color, height, q, title=f"{task}, seed {args.seed}, step {t}: {label}"))
-                obs, _, terminated, truncated, _ = env.step(q.action)
+                title = f"{task}, seed {args.seed}, step {t}: {label}"
+                if getattr(policy.config, "place_head", "se2") == "se3":
+                    roll, pitch, _yaw = (math.degrees(v) for v in geometry.euler_from_quat(q.action[10:14]))
+                    title += f"; SE(3) place z {1000 * q.action[9]:.0f} mm, roll {roll:.0f}, pitch {pitch:.0f} deg"
+                rows.append(qmap_panel(color, height, q, title=title))
+                obs, reward, terminated, truncated, info = env.step(q.action)
+                total += float(reward)
                 if terminated or truncated:
                     break
+            color, height, _, _ = split_observation(obs)
+            done = "success" if info.get("is_success") else "not solved"
+            rows.append(result_panel(color, height, f"after {t + 1} step(s): total reward {total:.2f} ({done})"))
         finally:
             env.close()
         path = save_png(stack_rows(rows), args.out_dir / f"{task}.png")

@@ -117,6 +117,20 @@ def qmap_panel(color: np.ndarray, height_mm: np.ndarray, q: QMaps, title: str = 
     return body
 
 
+def result_panel(color: np.ndarray, height_mm: np.ndarray, title: str = "") -> np.ndarray:
+    """The scene after the last executed action: colour and height map side by side."""
+    from .rerun_log import to_hwc_uint8
+
+    col = to_hwc_uint8(color)
+    height = np.asarray(height_mm, dtype=np.float32).reshape(col.shape[:2])
+    hmax = max(float(height.max()), 1.0)
+    a = _titled(_up(col), "colour after")
+    b = _titled(_up(colorize(height, 0.0, hmax)), f"height after (0-{hmax:.0f} mm)")
+    gap = np.full((a.shape[0], 6, 3), 255, np.uint8)
+    body = np.concatenate([a, gap, b], axis=1)
+    return _titled(body, title) if title else body
+
+
 def stack_rows(rows: list[np.ndarray]) -> np.ndarray:
     """Stack panels vertically (padded with white to the widest)."""
     w = max(r.shape[1] for r in rows)
