@@ -8,6 +8,10 @@ is its own.
 
     python benchmarks/policy_speed.py                       # batch 1 and 8, fft + reference
     python benchmarks/policy_speed.py --batch-sizes 1 --repeats 1 --impls fft reference
+
+``--impls`` names a correlation, optionally with ``-bf16`` for ``inference_dtype=bfloat16``
+(``select_action`` only; training always runs float32). ``--reference-batch-sizes`` limits
+the slow reference's training steps to those batch sizes (default: all).
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ import resource
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 
 def run_case(impl: str, batch_size: int, repeats: int, threads: int, what: str) -> dict:
@@ -29,7 +34,9 @@ def run_case(impl: str, batch_size: int, repeats: int, threads: int, what: str) 
     from lerobot_transporter.policy.modeling_transporter import TransporterPolicy
 
     torch.manual_seed(0)
-    cfg = TransporterConfig(device="cpu", correlation=impl, augment=True)
+    correlation, _, precision = impl.partition("-")
+    dtype = {"": "float32", "bf16": "bfloat16"}[precision]
+    cfg = TransporterConfig(device="cpu", correlation=correlation, augment=True, inference_dtype=dtype)
     policy = TransporterPolicy(cfg)
     H, W = cfg.image_shape
     action = torch.tensor([0.5, 0.0, 0.01, 0, 0, 0, 1, 0.6, 0.1, 0.02, 0, 0, 0.3826834, 0.9238795])
@@ -65,7 +72,9 @@ def run_case(impl: str, batch_size: int, repeats: int, threads: int, what: str) 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--batch-sizes", type=int, nargs="+", default=[1, 8])
-    ap.add_argument("--impls", nargs="+", default=["fft", "reference"])
+    ap.add_argument("--impls", nargs="+", default=["fft", "fft-bf16", "reference"])
+    ap.add_argument("--reference-batch-sizes", type=int, nargs="+", default=None)
+    ap.add_argument("--out", type=Path, default=None, help="markdown file, rewritten after every case")
     ap.add_argument("--repeats", type=int, default=2, help="timed repetitions after one warm-up")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--no-select", action="store_true", help="skip the select_action timing")
@@ -77,9 +86,11 @@ def main() -> None:
         print(json.dumps(run_case(impl, int(bs), args.repeats, args.threads, what)))
         return
 
-    cases = [] if args.no_train else [(i, b, "train") for b in args.batch_sizes for i in args.impls]
-    if not args.no_select:
-        cases += [(i, 1, "select") for i in args.impls]
+    ref_bs = args.reference_batch_sizes or args.batch_sizes
+    train_impls = [i for i in args.impls if not i.endswith("-bf16")]
+    cases = [] if args.no_select else [(i, 1, "select") for i in args.impls]
+    if not args.no_train:
+        cases += [(i, b, "train") for b in args.batch_sizes for i in train_impls if i != "reference" or b in ref_bs]
     results = []
     env = dict(os.environ, OMP_NUM_THREADS=str(args.threads), MKL_NUM_THREADS=str(args.threads))
     for impl, bs, what in cases:
@@ -90,13 +101,25 @@ def main() -> None:
         results.append(res)
         print(f"{what:6s} batch {bs:2d} {impl:9s} {res['seconds']:8.2f} s  peak RSS {res['peak_rss_gb']:.2f} GB",
               flush=True)
+        table = render(results, args)
+        if args.out:
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            args.out.write_text(table)
+    print(render(results, args))
+
+
+def render(results: list[dict], args) -> str:
     base = {(r["what"], r["batch_size"]): r["seconds"] for r in results if r["impl"] == "reference"}
-    print("\n| what | batch | impl | s | s/sample | vs reference | peak RSS GB |\n|---|---|---|---|---|---|---|")
+    lines = [f"Command: `python benchmarks/policy_speed.py {' '.join(sys.argv[1:])}`", "",
+             f"Paper-size TransporterPolicy on CPU, {args.threads} threads, {os.cpu_count()} CPUs; best of "
+             f"{args.repeats} timed repetition(s) after a warm-up; each case in its own process.", "",
+             "| what | batch | impl | s | s/sample | vs reference | peak RSS GB |", "|---|---|---|---|---|---|---|"]
     for r in results:
         ref = base.get((r["what"], r["batch_size"]))
         ratio = f"{ref / r['seconds']:.2f}x" if ref else "-"
-        print(f"| {r['what']} | {r['batch_size']} | {r['impl']} | {r['seconds']:.2f} | "
-              f"{r['seconds'] / r['batch_size']:.2f} | {ratio} | {r['peak_rss_gb']:.2f} |")
+        lines.append(f"| {r['what']} | {r['batch_size']} | {r['impl']} | {r['seconds']:.2f} | "
+                     f"{r['seconds'] / r['batch_size']:.2f} | {ratio} | {r['peak_rss_gb']:.2f} |")
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":
