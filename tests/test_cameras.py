@@ -273,3 +273,22 @@ def main():
 
 if __name__ == "__main__":
     main()
+
+
+def test_world_ground_is_not_drawn():
+    """TinyRenderer draws a body without a visual shape from its collision shape; the World's
+    infinite ground plane must not be drawn (it filled every image and cost 60% of a render):
+    removing the ground body changes no pixel of any camera."""
+    from lerobot_transporter.envs.world import World
+
+    world = World()
+    world.reset()
+    try:
+        with_ground = [render_camera(world.client, cfg)[0] for cfg in RAVENS_CAMERAS]
+        p.removeBody(world.ground, physicsClientId=world.client)
+        without = [render_camera(world.client, cfg)[0] for cfg in RAVENS_CAMERAS]
+        for a, b in zip(with_ground, without):
+            assert np.array_equal(a, b)
+        assert len(np.unique(with_ground[0].reshape(-1, 3), axis=0)) > 1  # the workspace is drawn
+    finally:
+        world.close()

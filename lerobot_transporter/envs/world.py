@@ -58,10 +58,15 @@ class World:
         self.bodies = {}
         self._shape_cache = {}
         self.steps = 0
-        # Ground: an infinite collision plane at z = -0.001. It has no visual: below z = 0 it
-        # never enters a height map, and drawing it costs a quarter of every camera render.
+        # Ground: an infinite collision plane at z = -0.001. Below z = 0 it never enters a
+        # height map, so it is not drawn: a body created without a visual shape is drawn by
+        # TinyRenderer from its collision shape (an infinite plane filling every camera
+        # image, measured at 60% of a three-camera render), so the ground gets an explicit
+        # visual instead, one 0.1 mm sphere 10 m below the table that no camera sees.
         ground_col = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c)
-        self.ground = p.createMultiBody(0, ground_col, -1, basePosition=[0, 0, -0.001], physicsClientId=c)
+        ground_vis = p.createVisualShape(p.GEOM_SPHERE, radius=1e-4, visualFramePosition=[0, 0, -10],
+                                         rgbaColor=[0, 0, 0, 1], physicsClientId=c)
+        self.ground = p.createMultiBody(0, ground_col, ground_vis, basePosition=[0, 0, -0.001], physicsClientId=c)
         # Workspace: dark grey 0.5 m x 1 m visual, its collision top at z = 0.
         ws_col = p.createCollisionShape(p.GEOM_BOX, halfExtents=[1.0, 1.5, 0.005], physicsClientId=c)
         ws_vis = p.createVisualShape(
