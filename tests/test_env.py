@@ -104,3 +104,23 @@ def test_place_height_read_off_the_height_map_still_inserts():
             assert reward > 0.99, f"seed {seed}"
     finally:
         env.close()
+
+
+def test_world_add_parts_validates_and_registers():
+    from lerobot_transporter.envs.world import Part, World
+
+    world = World()
+    world.reset()
+    try:
+        with pytest.raises(ValueError, match="Part.kind"):
+            world.add_parts(((0.5, 0, 0.1), (0, 0, 0, 1)), (0.1,) * 3, visual=Part("cone", radius=0.1))
+        with pytest.raises(ValueError, match="visual is required"):
+            world.add_parts(((0.5, 0, 0.1), (0, 0, 0, 1)), (0.1,) * 3, visual=None, collision=Part("box", size=(0.1,) * 3))
+        body = world.add_parts(((0.5, 0.0, 0.05), (0, 0, 0, 1)), (0.1, 0.1, 0.1),
+                               visual=[Part("box", size=(0.1, 0.1, 0.02)), Part("sphere", radius=0.02, position=(0, 0, 0.03))],
+                               collision=Part("box", size=(0.1, 0.1, 0.1)), mass=0.2, name="thing")
+        assert world.bodies[body].name == "thing" and world.bodies[body].category == "rigid"
+        world.settle()
+        assert abs(world.get_pose(body)[0][2] - 0.05) < 2e-3  # rests on the table through its box collision
+    finally:
+        world.close()

@@ -392,28 +392,11 @@ def add_mesh_body(
     the collision mesh by boxes; with neither, the body is visual only (no collision). The
     body is registered in ``world.bodies`` like ``World.add_mesh`` does.
     """
-    import pybullet as p
+    from ..world import Part
 
-    from ..world import BodyInfo
-
-    c = world.client
-    col = -1
+    collision = collision_obj
     if collision_boxes is not None:
-        col = p.createCollisionShapeArray(
-            shapeTypes=[p.GEOM_BOX] * len(collision_boxes),
-            halfExtents=[[v / 2 for v in size] for size, _, _ in collision_boxes],
-            collisionFramePositions=[list(pos) for _, pos, _ in collision_boxes],
-            collisionFrameOrientations=[list(q) for _, _, q in collision_boxes],
-            physicsClientId=c,
-        )
-    elif collision_obj is not None:
-        col = p.createCollisionShape(p.GEOM_MESH, fileName=str(collision_obj), physicsClientId=c)
-    vis = p.createVisualShape(p.GEOM_MESH, fileName=str(visual_obj), rgbaColor=list(rgba), physicsClientId=c)
-    fixed = category == "fixed" or mass == 0
-    body = p.createMultiBody(
-        0 if fixed else mass, col, vis, list(pose[0]), list(pose[1]), physicsClientId=c
-    )
-    if col >= 0:
-        p.changeDynamics(body, -1, lateralFriction=friction, physicsClientId=c)
-    world.bodies[body] = BodyInfo(np.asarray(size, dtype=np.float64), "fixed" if fixed else category, name)
-    return body
+        collision = [Part("box", size=tuple(size), position=tuple(pos), quaternion=tuple(q))
+                     for size, pos, q in collision_boxes]
+    return world.add_parts(pose, size, visual=visual_obj, collision=collision, rgba=rgba, mass=mass,
+                           friction=friction, category=category, name=name)

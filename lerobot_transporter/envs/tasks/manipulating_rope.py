@@ -79,20 +79,21 @@ def add_rope(world, start_xy, start_z: float, n: int = N_BEADS) -> list[int]:
     """
     import pybullet as p
 
-    from ..world import BodyInfo
+    from ..world import Part
 
     c = world.client
-    col = p.createCollisionShape(p.GEOM_BOX, halfExtents=[BEAD_HALF_EXTENT] * 3, physicsClientId=c)
+    collision = Part("box", size=(2 * BEAD_HALF_EXTENT,) * 3)
     beads = []
     parent = -1
     pos = np.array([start_xy[0], start_xy[1], start_z], dtype=np.float64)
     for i in range(n):
         pos[2] += BEAD_SPACING
         colour = rgba("red") if 0 < i < n - 1 else END_BEAD_RGBA
-        vis = p.createVisualShape(
-            p.GEOM_SPHERE, radius=BEAD_VISUAL_RADIUS, rgbaColor=list(colour), physicsClientId=c
+        bead = world.add_parts(
+            (pos.copy(), (0.0, 0.0, 0.0, 1.0)), np.full(3, 2 * BEAD_VISUAL_RADIUS),
+            visual=Part("sphere", radius=BEAD_VISUAL_RADIUS), collision=collision, rgba=colour,
+            mass=BEAD_MASS, friction=None, name=f"bead{i}",
         )
-        bead = p.createMultiBody(BEAD_MASS, col, vis, basePosition=list(pos), physicsClientId=c)
         if parent >= 0:
             cid = p.createConstraint(
                 parentBodyUniqueId=parent,
@@ -106,7 +107,6 @@ def add_rope(world, start_xy, start_z: float, n: int = N_BEADS) -> list[int]:
                 physicsClientId=c,
             )
             p.changeConstraint(cid, maxForce=CONSTRAINT_FORCE, physicsClientId=c)
-        world.bodies[bead] = BodyInfo(np.full(3, 2 * BEAD_VISUAL_RADIUS), "rigid", f"bead{i}")
         beads.append(bead)
         parent = bead
     return beads

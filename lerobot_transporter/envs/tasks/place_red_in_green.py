@@ -62,31 +62,18 @@ def add_bowl(env, pose, rgba, fixed: bool, name: str = "bowl") -> int:
     Registers the body with ``env.world`` (size = the bowl's bounding box; category
     ``fixed`` or ``rigid``) like ``World.add_mesh`` does.
     """
-    import pybullet as p
+    from ..world import Part
 
-    from ..world import BodyInfo
-
-    world = env.world
-    c = world.client
-    parts = bowl_asset.bowl_collision_parts()
-    col = p.createCollisionShapeArray(
-        shapeTypes=[p.GEOM_CYLINDER if q["type"] == "cylinder" else p.GEOM_BOX for q in parts],
-        radii=[float(q.get("radius", 0.0)) for q in parts],
-        lengths=[float(q.get("length", 0.0)) for q in parts],
-        halfExtents=[list(np.asarray(q.get("size", (0.0, 0.0, 0.0))) / 2) for q in parts],
-        collisionFramePositions=[list(q["position"]) for q in parts],
-        collisionFrameOrientations=[list(q["quaternion"]) for q in parts],
-        physicsClientId=c,
+    parts = [
+        Part(q["type"] if q["type"] == "cylinder" else "box", size=tuple(q.get("size", (0.0, 0.0, 0.0))),
+             radius=float(q.get("radius", 0.0)), length=float(q.get("length", 0.0)),
+             position=tuple(q["position"]), quaternion=tuple(q["quaternion"]))
+        for q in bowl_asset.bowl_collision_parts()
+    ]
+    return env.world.add_parts(
+        pose, bowl_asset.SIZE, visual=bowl_asset.bowl_obj_path(), collision=parts, rgba=rgba,
+        mass=0.0 if fixed else BOWL_MASS, friction=BOWL_FRICTION, category="fixed" if fixed else "rigid", name=name,
     )
-    vis = p.createVisualShape(
-        p.GEOM_MESH, fileName=str(bowl_asset.bowl_obj_path()), rgbaColor=list(rgba), physicsClientId=c
-    )
-    body = p.createMultiBody(
-        0.0 if fixed else BOWL_MASS, col, vis, list(pose[0]), list(pose[1]), physicsClientId=c
-    )
-    p.changeDynamics(body, -1, lateralFriction=BOWL_FRICTION, physicsClientId=c)
-    world.bodies[body] = BodyInfo(np.array(bowl_asset.SIZE, dtype=np.float64), "fixed" if fixed else "rigid", name)
-    return body
 
 
 class PlaceRedInGreen(Task):

@@ -96,47 +96,23 @@ class TowersOfHanoi(Task):
 
     # ------------------------------------------------------------ scene
     def _add_stand(self, env, pose) -> int:
-        import pybullet as p
+        from ..world import Part
 
-        from ..world import BodyInfo
-
-        c = env.world.client
-        n = len(PEG_Y)
-        half_slab = [s / 2 for s in SLAB_SIZE]
-        types = [p.GEOM_BOX] * n + [p.GEOM_CYLINDER] * n
-        frames = [[0.0, y, 0.0] for y in PEG_Y] + [[0.0, y, PEG_Z] for y in PEG_Y]
-        col = p.createCollisionShapeArray(  # the slabs only: pegs are visual
-            shapeTypes=[p.GEOM_BOX] * n,
-            halfExtents=[half_slab] * n,
-            collisionFramePositions=frames[:n],
-            physicsClientId=c,
-        )
-        colors = [_brown(1.3), _brown(1.0), _brown(0.7)] + [PEG_RGBA] * n
-        vis = p.createVisualShapeArray(
-            shapeTypes=types,
-            halfExtents=[half_slab] * n + [[0, 0, 0]] * n,
-            radii=[0.0] * n + [PEG_RADIUS] * n,
-            lengths=[0.0] * n + [PEG_LENGTH] * n,
-            visualFramePositions=frames,
-            rgbaColors=[list(x) for x in colors],
-            physicsClientId=c,
-        )
-        body = p.createMultiBody(0, col, vis, list(pose[0]), list(pose[1]), physicsClientId=c)
-        env.world.bodies[body] = BodyInfo(np.array(STAND_SIZE, dtype=np.float64), "fixed", "stand")
-        return body
+        slabs = [Part("box", size=tuple(SLAB_SIZE), position=(0.0, y, 0.0), rgba=rgb)
+                 for y, rgb in zip(PEG_Y, (_brown(1.3), _brown(1.0), _brown(0.7)))]
+        pegs = [Part("cylinder", radius=PEG_RADIUS, length=PEG_LENGTH, position=(0.0, y, PEG_Z), rgba=PEG_RGBA)
+                for y in PEG_Y]
+        # the slabs collide; the pegs are visual only
+        return env.world.add_parts(pose, STAND_SIZE, visual=slabs + pegs, collision=slabs, mass=0,
+                                   friction=None, category="fixed", name="stand")
 
     def _add_disk(self, env, visual_obj, radius, pose, color, size, name) -> int:
-        import pybullet as p
+        from ..world import Part
 
-        from ..world import BodyInfo
-
-        c = env.world.client
-        col = p.createCollisionShape(p.GEOM_CYLINDER, radius=radius, height=DISK_THICKNESS, physicsClientId=c)
-        vis = p.createVisualShape(p.GEOM_MESH, fileName=str(visual_obj), rgbaColor=list(color), physicsClientId=c)
-        body = p.createMultiBody(DISK_MASS, col, vis, list(pose[0]), list(pose[1]), physicsClientId=c)
-        p.changeDynamics(body, -1, lateralFriction=DISK_FRICTION, physicsClientId=c)
-        env.world.bodies[body] = BodyInfo(np.asarray(size, dtype=np.float64), "rigid", name)
-        return body
+        return env.world.add_parts(
+            pose, size, visual=visual_obj, collision=Part("cylinder", radius=radius, length=DISK_THICKNESS),
+            rgba=color, mass=DISK_MASS, friction=DISK_FRICTION, name=name,
+        )
 
     def reset(self, env) -> None:
         super().reset(env)
