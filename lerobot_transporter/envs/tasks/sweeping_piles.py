@@ -27,8 +27,13 @@ Ours, measured and chosen:
   area over the 5 cm blade) and the blade stopped so the queue's front ends 1 cm inside the
   far side, between 5 cm before and 2 cm past the centre;
 * blocks just outside an edge (``edge_push_end``): pushed straight in along the inward
-  normal of the side(s) they lie beyond, only until their centre is 4.5 cm from the centre
+  normal of the side(s) they lie beyond, only until their centre is 5 cm from the centre
   on that axis, so the blade barely enters the zone and the pile inside stays put.
+
+Edge depth: with 4.5 cm, 19 of 20 seeds succeeded; seed 34 failed at 0.94 because one
+late edge push, its blade only ~8 mm inside the nearly full zone, shoved the whole packed
+pile 3-7 cm (a contact log shows only the blade touching blocks) and spilled six blocks
+out of the far side. With 5 cm (the blade stops at the edge) all 20 seeds succeed.
 
 Measured on seed 0 (orthographic heightmaps): a fixed push end 3 cm past the centre
 (blade stops 2 cm before it) pushed the pile out of the far side and reached only 0.76 in
@@ -70,9 +75,10 @@ FAR_MARGIN = 0.01
 MAX_STOP_PAST_CENTRE = 0.02
 #: Edge pushes: blocks whose centre lies within EDGE_BAND outside the zone's edge are
 #: pushed straight in until their centre is EDGE_DEPTH from the centre on that axis
-#: (6 cm half size - 7 mm for the sample point's corner offset - 8 mm margin).
+#: (6 cm half size - 7 mm for the sample point's corner offset - 3 mm margin; a deeper
+#: push, 4.5 cm, shoves a packed pile out of the far side, see the module doc).
 EDGE_BAND = 0.03
-EDGE_DEPTH = 0.045
+EDGE_DEPTH = 0.05
 
 
 def zone_bars(outer: float = ZONE_OUTER, inner: float = ZONE_INNER):
