@@ -59,6 +59,13 @@ def run(cmd: list[str], log: Path) -> None:
 
 
 def evaluate(ckpt: Path, task: str, args, seed: int, n: int, out: Path) -> float:
+    """lerobot-eval of ``ckpt``; an eval_info.json newer than the checkpoint is reused (resume)."""
+    info = out / "eval_info.json"
+    weights = ckpt / "model.safetensors"
+    if info.is_file() and weights.is_file() and info.stat().st_mtime > weights.stat().st_mtime:
+        o = json.loads(info.read_text())["overall"]
+        if o.get("n_episodes") == n:
+            return float(o["avg_sum_reward"])
     cmd = [str(BIN / "lerobot-eval"), f"--policy.path={ckpt}", "--env.type=ravens", f"--env.task={task}",
            f"--env.heightmap_source={args.heightmap_source}", f"--eval.n_episodes={n}",
            f"--eval.batch_size={args.eval_batch_size}", f"--seed={seed}", f"--policy.device={args.device}",
@@ -68,8 +75,8 @@ def evaluate(ckpt: Path, task: str, args, seed: int, n: int, out: Path) -> float
 
 
 def pose_errors(ckpt: Path, task: str, args, seed: int, n: int) -> dict[str, float]:
-    """Mean absolute errors of the first place pose the policy predicts vs the oracle's, over
-    ``n`` episodes from ``seed``: z [mm] and yaw, roll, pitch [deg] (``labels.se3_pose_errors``)."""
+    """Mean absolute errors of the first place pose ``select_action`` predicts vs the oracle's,
+    over ``n`` episodes from ``seed``: z [mm] and yaw, roll, pitch [deg] (``labels.se3_pose_errors``)."""
     import math
 
     import gymnasium as gym
@@ -77,7 +84,7 @@ def pose_errors(ckpt: Path, task: str, args, seed: int, n: int) -> dict[str, flo
 
     from lerobot_transporter.envs import gym_id
     from lerobot_transporter.policy.labels import se3_pose_errors
-    from lerobot_transporter.viz.qmaps import compute_qmaps_single
+    from lerobot_transporter.viz.qmaps import observation_batch
     from lerobot_transporter.viz.wrapper import load_policy, split_observation
 
     policy = load_policy(str(ckpt), device=args.device)
@@ -88,7 +95,7 @@ def pose_errors(ckpt: Path, task: str, args, seed: int, n: int) -> dict[str, flo
             obs, _ = env.reset(seed=seed + i)
             target = torch.as_tensor(env.unwrapped.oracle_action(), dtype=torch.float64)[None]
             color, height, _, _ = split_observation(obs)
-            pred = torch.as_tensor(compute_qmaps_single(policy, color, height).action, dtype=torch.float64)[None]
+            pred = policy.select_action(observation_batch(policy, color, height)).to(torch.float64).cpu()
             for k, v in se3_pose_errors(pred, target).items():
                 errs[k].append(float(v[0]))
     finally:

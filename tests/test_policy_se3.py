@@ -270,6 +270,21 @@ def test_select_action_returns_a_6dof_pose_and_skips_final_frames():
     assert two.item() == pytest.approx(((per[0] + per[2]) / 2).item(), rel=1e-5)
 
 
+def test_viz_qmaps_action_is_the_policys_6dof_action():
+    """The Q-map views (ravens-viz, the rerun wrapper, PNG export) execute and draw the same
+    6DoF action as select_action, not an SE(2) pose with the height-map z."""
+    from lerobot_transporter.viz.qmaps import compute_qmaps
+
+    cfg = tiny_config()
+    torch.manual_seed(0)
+    policy = TransporterPolicy(cfg).eval()
+    batch = random_batch(cfg, 2)
+    del batch["action"]
+    expected = policy.select_action(batch)
+    got = torch.stack([torch.from_numpy(q.action) for q in compute_qmaps(policy, batch)])
+    assert torch.allclose(got, expected, atol=1e-6)
+
+
 # --------------------------------------------------------------------------------------
 # Training
 # --------------------------------------------------------------------------------------

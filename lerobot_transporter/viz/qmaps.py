@@ -87,7 +87,7 @@ def compute_qmaps(policy, batch: dict, pick_pixel=None) -> list[QMaps]:
     """
     import torch
 
-    from ..policy.labels import labels_to_action
+    from ..policy.labels import labels_to_action, se3_labels_to_action
 
     cfg = policy.config
     H, W = cfg.image_shape
@@ -107,13 +107,20 @@ def compute_qmaps(policy, batch: dict, pick_pixel=None) -> list[QMaps]:
                 p0 = torch.as_tensor(np.asarray(pick_pixel), dtype=torch.long).reshape(-1, 2).to(raw.device)
                 if p0.shape[0] == 1 and B > 1:
                     p0 = p0.expand(B, 2)
-            place_logits = policy.transport(raw, p0).reshape(B, n * H * W)
+            key, kernel = policy.transport.features(raw, p0)
+            place_logits = policy.transport.logits(key, kernel).reshape(B, n * H * W)
             place = torch.softmax(place_logits.float(), dim=1).reshape(B, n, H, W)
             flat = place_logits.argmax(dim=1)
             rot = flat // (H * W)
             rest = flat % (H * W)
             p1 = torch.stack([rest // W, rest % W], dim=1)
-            action = labels_to_action(p0, p1, rot, height, cfg.bounds_array, cfg.pixel_size, n)
+            if getattr(cfg, "place_head", "se2") == "se3":
+                # the SE(3) head's regressed place z, roll and pitch, as select_action returns
+                z, roll, pitch = policy.regress_se3(key, kernel, p1, rot)
+                action = se3_labels_to_action(p0, p1, rot, z, roll, pitch, height, cfg.bounds_array,
+                                              cfg.pixel_size, n)
+            else:
+                action = labels_to_action(p0, p1, rot, height, cfg.bounds_array, cfg.pixel_size, n)
     finally:
         policy.train(was_training)
     out = []
