@@ -313,7 +313,7 @@ class DemoWriter:
             if prev is not None:
                 keys += sorted(set(prev) | set(settings))
                 old = {**{k: old.get(k) for k in compat_keys}, **prev}
-            elif manifest.get("identity", {}).get("source") != source:
+            else:  # a new source on this dataset: remember its settings for its resumes
                 manifest.setdefault("source_identity", {})[source] = settings
         diffs = [
             f"  {k}: existing {old.get(k)!r} != requested {identity.get(k)!r}"

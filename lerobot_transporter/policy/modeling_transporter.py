@@ -235,13 +235,19 @@ class TransporterPolicy(PreTrainedPolicy):
         rot = place // (h * w)
         rest = place % (h * w)
         p1 = torch.stack([rest // w, rest % w], dim=1)
+        return self.action_from_pixels(p0, p1, rot, height, key, kernel).unsqueeze(1)
+
+    def action_from_pixels(self, p0: Tensor, p1: Tensor, rot: Tensor, height: Tensor, key: Tensor,
+                           kernel: Tensor) -> Tensor:
+        """(B, 14) action for chosen pick/place pixels and place bin: the SE(2) poses, or with
+        ``place_head="se3"`` the regressed place z, roll and pitch (read from the transport's
+        ``key`` / ``kernel`` features around the place)."""
+        cfg = self.config
         if cfg.place_head == "se3":
             z, roll, pitch = self.regress_se3(key, kernel, p1, rot)
-            action = se3_labels_to_action(p0, p1, rot, z, roll, pitch, height, cfg.bounds_array, cfg.pixel_size,
-                                          cfg.n_rotations)
-            return action.unsqueeze(1)
-        action = labels_to_action(p0, p1, rot, height, cfg.bounds_array, cfg.pixel_size, cfg.n_rotations)
-        return action.unsqueeze(1)
+            return se3_labels_to_action(p0, p1, rot, z, roll, pitch, height, cfg.bounds_array, cfg.pixel_size,
+                                        cfg.n_rotations)
+        return labels_to_action(p0, p1, rot, height, cfg.bounds_array, cfg.pixel_size, cfg.n_rotations)
 
     def regress_se3(self, key: Tensor, kernel: Tensor, p1: Tensor, rot: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """(z [m], roll [rad], pitch [rad]), each (B,): the MLP outputs averaged over the valid

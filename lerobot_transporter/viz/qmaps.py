@@ -87,7 +87,6 @@ def compute_qmaps(policy, batch: dict, pick_pixel=None) -> list[QMaps]:
     """
     import torch
 
-    from ..policy.labels import labels_to_action, se3_labels_to_action
 
     cfg = policy.config
     H, W = cfg.image_shape
@@ -114,13 +113,7 @@ def compute_qmaps(policy, batch: dict, pick_pixel=None) -> list[QMaps]:
             rot = flat // (H * W)
             rest = flat % (H * W)
             p1 = torch.stack([rest // W, rest % W], dim=1)
-            if getattr(cfg, "place_head", "se2") == "se3":
-                # the SE(3) head's regressed place z, roll and pitch, as select_action returns
-                z, roll, pitch = policy.regress_se3(key, kernel, p1, rot)
-                action = se3_labels_to_action(p0, p1, rot, z, roll, pitch, height, cfg.bounds_array,
-                                              cfg.pixel_size, n)
-            else:
-                action = labels_to_action(p0, p1, rot, height, cfg.bounds_array, cfg.pixel_size, n)
+            action = policy.action_from_pixels(p0, p1, rot, height, key, kernel)  # as select_action
     finally:
         policy.train(was_training)
     out = []
