@@ -86,16 +86,30 @@ def _bars(scores: np.ndarray, chosen: int, height: int) -> np.ndarray:
     return img
 
 
-def qmap_panel(color: np.ndarray, height_mm: np.ndarray, q: QMaps, title: str = "") -> np.ndarray:
-    """One (rows, cols, 3) uint8 RGB figure for one observation and its Q-maps."""
+def _scene_panels(color: np.ndarray, height_mm: np.ndarray, suffix: str = "") -> tuple[np.ndarray, list]:
+    """(colour as HWC uint8, [titled colour panel, titled height panel (colormap, mm)])."""
     from .rerun_log import to_hwc_uint8
 
     col = to_hwc_uint8(color)
     height = np.asarray(height_mm, dtype=np.float32).reshape(col.shape[:2])
     hmax = max(float(height.max()), 1.0)
-    panels = []
-    panels.append(_titled(_up(col), "colour"))
-    panels.append(_titled(_up(colorize(height, 0.0, hmax)), f"height (0-{hmax:.0f} mm)"))
+    return col, [_titled(_up(col), f"colour{suffix}"),
+                 _titled(_up(colorize(height, 0.0, hmax)), f"height{suffix} (0-{hmax:.0f} mm)")]
+
+
+def _join(panels: list, title: str = "") -> np.ndarray:
+    """Panels side by side with 6 px white gaps, optionally under a title."""
+    gap = np.full((panels[0].shape[0], 6, 3), 255, np.uint8)
+    row = []
+    for p in panels:
+        row += [p, gap]
+    body = np.concatenate(row[:-1], axis=1)
+    return _titled(body, title) if title else body
+
+
+def qmap_panel(color: np.ndarray, height_mm: np.ndarray, q: QMaps, title: str = "") -> np.ndarray:
+    """One (rows, cols, 3) uint8 RGB figure for one observation and its Q-maps."""
+    col, panels = _scene_panels(color, height_mm)
     pick = _up(overlay(col, q.pick))
     _mark(pick, q.pick_pixel, "circle")
     panels.append(_titled(pick, f"pick Q  (max {q.pick.max():.2g})"))
@@ -107,28 +121,12 @@ def qmap_panel(color: np.ndarray, height_mm: np.ndarray, q: QMaps, title: str = 
     panels.append(_titled(_bars(q.rotation_scores, q.place_bin, col.shape[0] * SCALE),
                           f"place Q per rotation (bin {q.place_bin}: {math.degrees(q.place_yaw):.0f} deg)",
                           BAR_W))
-    gap = np.full((panels[0].shape[0], 6, 3), 255, np.uint8)
-    row = []
-    for p in panels:
-        row += [p, gap]
-    body = np.concatenate(row[:-1], axis=1)
-    if title:
-        body = _titled(body, title)
-    return body
+    return _join(panels, title)
 
 
 def result_panel(color: np.ndarray, height_mm: np.ndarray, title: str = "") -> np.ndarray:
     """The scene after the last executed action: colour and height map side by side."""
-    from .rerun_log import to_hwc_uint8
-
-    col = to_hwc_uint8(color)
-    height = np.asarray(height_mm, dtype=np.float32).reshape(col.shape[:2])
-    hmax = max(float(height.max()), 1.0)
-    a = _titled(_up(col), "colour after")
-    b = _titled(_up(colorize(height, 0.0, hmax)), f"height after (0-{hmax:.0f} mm)")
-    gap = np.full((a.shape[0], 6, 3), 255, np.uint8)
-    body = np.concatenate([a, gap, b], axis=1)
-    return _titled(body, title) if title else body
+    return _join(_scene_panels(color, height_mm, " after")[1], title)
 
 
 def stack_rows(rows: list[np.ndarray]) -> np.ndarray:
