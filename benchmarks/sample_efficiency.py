@@ -104,6 +104,58 @@ def pose_errors(ckpt: Path, task: str, args, seed: int, n: int) -> dict[str, flo
     return {k: round(scale[k] * sum(v) / len(v), 2) for k, v in errs.items()}
 
 
+def _checkpoints(train_dir: Path) -> list[int]:
+    root = train_dir / "checkpoints"
+    return sorted(int(d.name) for d in root.iterdir() if d.name.isdigit()) if root.is_dir() else []
+
+
+def _same_run(cfg: dict, task: str, n: int, args) -> bool:
+    """Whether a saved train_config.json was made with this invocation's settings (so it can be
+    continued to more steps instead of retrained)."""
+    pol = cfg.get("policy", {})
+    return (cfg.get("batch_size") == args.batch_size and pol.get("lr") == args.lr
+            and pol.get("width_divisor") == args.width_divisor and cfg.get("dataset", {}).get("episodes") == list(range(n))
+            and pol.get("place_head") == ("se3" if task == "block-insertion-sixdof" else "se2"))
+
+
+def train(task: str, n: int, demo_root: Path, run_dir: Path, args, save_every: int) -> float | None:
+    """lerobot-train to ``args.steps`` in ``run_dir/train``; returns the cumulative training seconds
+    (``run_dir/train_time.json``; None when unknown).
+
+    A run that already reached ``args.steps`` is reused; one that stopped earlier with the same
+    settings (or a shorter schedule) is continued from its last checkpoint with LeRobot's own
+    ``--resume=true``, so its earlier checkpoints stay valid; anything else is trained afresh."""
+    train_dir = run_dir / "train"
+    timing = run_dir / "train_time.json"
+    spent = json.loads(timing.read_text()) if timing.is_file() else {"seconds": None, "steps": 0}
+    done = _checkpoints(train_dir)
+    if args.steps in done:
+        return spent["seconds"]
+    log = run_dir / "train.log"
+    last = max((s for s in done if s < args.steps), default=None)
+    cfg_path = train_dir / "checkpoints" / f"{last:06d}" / "pretrained_model" / "train_config.json" if last else None
+    t0 = time.time()
+    if cfg_path is not None and _same_run(json.loads(cfg_path.read_text()), task, n, args):
+        if log.is_file():  # keep the earlier part's log next to the continuation's
+            log.rename(run_dir / f"train_to_{last}.log")
+        run([str(BIN / "lerobot-train"), f"--config_path={cfg_path}", "--resume=true", f"--steps={args.steps}",
+             f"--save_freq={save_every}"], log)  # fmt: skip
+        previous = spent["seconds"]
+    else:
+        subprocess.run(["rm", "-rf", str(train_dir)], check=True)
+        episodes = json.dumps(list(range(n)))
+        head = ["--policy.place_head=se3"] if task == "block-insertion-sixdof" else []
+        run([str(BIN / "lerobot-train"), "--policy.type=transporter", *head, f"--policy.width_divisor={args.width_divisor}",
+             f"--policy.lr={args.lr}", f"--policy.device={args.device}", f"--dataset.repo_id=local/ravens_{task}",
+             f"--dataset.root={demo_root}", f"--dataset.episodes={episodes}", f"--steps={args.steps}",
+             f"--batch_size={args.batch_size}", f"--save_freq={save_every}", "--env_eval_freq=0", "--num_workers=0",
+             "--log_freq=100", "--wandb.enable=false", f"--output_dir={train_dir}"], log)  # fmt: skip
+        previous = 0.0
+    seconds = None if previous is None else round(previous + time.time() - t0, 1)
+    timing.write_text(json.dumps({"seconds": seconds, "steps": args.steps}) + "\n")
+    return seconds
+
+
 def write_table(results: list[dict], args, argv, eval_steps) -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     settings = (f"{args.steps} steps, batch {args.batch_size}, width divisor {args.width_divisor}, lr {args.lr}, "
@@ -120,14 +172,15 @@ def write_table(results: list[dict], args, argv, eval_steps) -> None:
     lines += [f"{i + 1}. `{c}`: {st}." for i, (c, st) in enumerate(commands)]
     lines += [
         "",
-        "| task | demos | test mean total reward x100 | paper | best checkpoint | validation by checkpoint | train s | command |",
-        "|---|---|---|---|---|---|---|---|",
+        "| task | demos | steps | test mean total reward x100 | paper | best checkpoint | validation by checkpoint | train s | command |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
         paper = PAPER.get(r["task"])
         ref = paper[DEMO_COUNTS.index(r["demos"])] if paper and r["demos"] in DEMO_COUNTS else "-"
         vals = ", ".join(f"{s}: {100 * v:.1f}" for s, v in r["val"].items())
-        lines.append(f"| {r['task']} | {r['demos']} | {100 * r['test']:.1f} | {ref} | {r['best_step']} | {vals} | {r['train_s']} | {commands.index((r['command'], r['settings'])) + 1} |")
+        train_s = "-" if r.get("train_s") is None else r["train_s"]
+        lines.append(f"| {r['task']} | {r['demos']} | {r.get('steps', '-')} | {100 * r['test']:.1f} | {ref} | {r['best_step']} | {vals} | {train_s} | {commands.index((r['command'], r['settings'])) + 1} |")
     se3 = [r for r in results if "mae" in r]
     if se3:
         lines += [
@@ -135,12 +188,12 @@ def write_table(results: list[dict], args, argv, eval_steps) -> None:
             f"Place-pose mean absolute error of the best checkpoint's first action vs the oracle's, on the first "
             f"{args.test_episodes} test seeds (paper appendix, 1000 demos: roll/pitch 3-4 deg, yaw about 10 deg):",
             "",
-            "| task | demos | z mm | roll deg | pitch deg | yaw deg |",
-            "|---|---|---|---|---|---|",
+            "| task | demos | steps | z mm | roll deg | pitch deg | yaw deg |",
+            "|---|---|---|---|---|---|---|",
         ]
         for r in se3:
             m = r["mae"]
-            lines.append(f"| {r['task']} | {r['demos']} | {m['z']} | {m['roll']} | {m['pitch']} | {m['yaw']} |")
+            lines.append(f"| {r['task']} | {r['demos']} | {r.get('steps', '-')} | {m['z']} | {m['roll']} | {m['pitch']} | {m['yaw']} |")
     args.out.write_text("\n".join(lines) + "\n")
     print("\n".join(lines), flush=True)
 
@@ -175,10 +228,12 @@ def main(argv=None) -> None:
         ap.error(f"--eval-steps: {max(eval_steps)} is beyond --steps {args.steps}")
     save_every = args.save_every or __import__("math").gcd(*eval_steps)
 
-    # Rows accumulate across invocations (keyed by task and demo count): a rerun replaces its
-    # own rows and keeps the others, so the protocol can be run in pieces.
+    # Rows accumulate across invocations (keyed by task, demo count and schedule length): a rerun
+    # replaces its own rows and keeps the others, so the protocol can be run in pieces and a
+    # longer schedule sits next to a shorter one.
     previous = json.loads(args.out.with_suffix(".json").read_text()) if args.out.with_suffix(".json").is_file() else []
-    results = [r for r in previous if not (r["task"] in args.tasks and r["demos"] in args.demos)]
+    results = [r for r in previous
+               if not (r["task"] in args.tasks and r["demos"] in args.demos and r.get("steps") == args.steps)]
     for task in args.tasks:
         demo_root = args.workdir / task / "demos"
         # One recording per task: datasets with fewer demos use its first n episodes.
@@ -187,18 +242,7 @@ def main(argv=None) -> None:
              "--heightmap-source", args.heightmap_source, "--no-progress"], args.workdir / task / "record.log")  # fmt: skip
         for n in args.demos:
             run_dir = args.workdir / task / f"n{n}"
-            train_dir = run_dir / "train"
-            t0 = time.time()
-            if not (train_dir / "checkpoints" / f"{args.steps:06d}").exists():
-                subprocess.run(["rm", "-rf", str(train_dir)], check=True)
-                episodes = json.dumps(list(range(n)))
-                head = ["--policy.place_head=se3"] if task == "block-insertion-sixdof" else []
-                run([str(BIN / "lerobot-train"), "--policy.type=transporter", *head, f"--policy.width_divisor={args.width_divisor}",
-                     f"--policy.lr={args.lr}", f"--policy.device={args.device}", f"--dataset.repo_id=local/ravens_{task}",
-                     f"--dataset.root={demo_root}", f"--dataset.episodes={episodes}", f"--steps={args.steps}",
-                     f"--batch_size={args.batch_size}", f"--save_freq={save_every}", "--env_eval_freq=0", "--num_workers=0",
-                     "--log_freq=100", "--wandb.enable=false", f"--output_dir={train_dir}"], run_dir / "train.log")  # fmt: skip
-            train_s = time.time() - t0
+            train_s = train(task, n, demo_root, run_dir, args, save_every)
             val = {}
             for step in eval_steps:
                 ckpt = train_dir / "checkpoints" / f"{step:06d}" / "pretrained_model"
@@ -206,8 +250,8 @@ def main(argv=None) -> None:
             best = max(val, key=lambda s: (val[s], -s))
             ckpt = train_dir / "checkpoints" / f"{best:06d}" / "pretrained_model"
             test = evaluate(ckpt, task, args, 1000, args.test_episodes, run_dir / "test")
-            row = {"task": task, "demos": n, "val": val, "best_step": best, "test": test, "train_s": round(train_s, 1),
-                   "checkpoint": str(ckpt)}
+            row = {"task": task, "demos": n, "steps": args.steps, "val": val, "best_step": best, "test": test,
+                   "train_s": train_s, "checkpoint": str(ckpt)}
             if task == "block-insertion-sixdof":
                 row["mae"] = pose_errors(ckpt, task, args, 1000, args.test_episodes)
             results.append(row)

@@ -18,6 +18,11 @@ Seeds are tried in order; like Ravens, only episodes the oracle completed (total
 episodes is therefore "the first N kept seeds of the split", whatever the number of worker
 processes: workers simulate, the main process writes in seed order.
 
+Pipelining: on a machine with more than one CPU even ``workers=1`` simulates in a worker
+process, so the main process writes (LeRobot's ``save_episode`` and the commits) while the next
+episodes are simulated; recording then runs at the speed of the simulation. ``pipeline=False``
+(``--in-process``) simulates in the calling process instead.
+
 Shards (``shard=(i, n)``, for several machines): the split's seed indices are cut into n equal
 contiguous blocks; shard i records ``N // n`` (+1 for the first ``N % n`` shards) kept episodes
 from the start of block i. Merging shards 0..n-1 in order (``merge_shards``) gives a dataset in
@@ -28,6 +33,7 @@ from __future__ import annotations
 
 import logging
 import multiprocessing as mp
+import os
 import signal
 import time
 from collections import deque
@@ -52,6 +58,9 @@ COMMIT_OVERHEAD = 0.05
 #: ...but commit at least this often (seconds), and when pending frames exceed this many bytes.
 MAX_COMMIT_INTERVAL_S = 60.0
 MAX_PENDING_BYTES = 512 * 2**20
+#: Episodes handed out ahead per worker process (so workers keep simulating during a commit);
+#: 2 with the raw cameras (about 20 MB per frame in flight).
+LOOKAHEAD_PER_WORKER = 4
 
 
 def seed_for(split: str, index: int, first_seed: int | None = None) -> int:
@@ -176,6 +185,7 @@ def record(
     progress: bool = True,
     on_commit: Callable[[DemoWriter], None] | None = None,
     max_failures: int | None = None,
+    pipeline: bool | None = None,
 ) -> RecordResult:
     """Record (or continue recording) ``episodes`` kept oracle episodes into ``root``.
 
@@ -183,6 +193,10 @@ def record(
     least every ``MAX_COMMIT_INTERVAL_S``; the first episode is committed at once); k >= 1 =
     commit after every k kept episodes. A kill -9 loses only uncommitted episodes, which the
     next run records again.
+
+    ``pipeline``: simulate in worker processes even when ``workers=1`` (writing overlaps the
+    simulation); None = when the machine has more than one CPU. The dataset is the same either
+    way.
     """
     if episodes < 1:
         raise RecordingRefused(f"--episodes must be >= 1, got {episodes}")
@@ -246,7 +260,9 @@ def record(
 
     pool = None
     env = None
-    if workers > 1:
+    if pipeline is None:
+        pipeline = (os.cpu_count() or 1) > 1
+    if workers > 1 or pipeline:
         ctx = mp.get_context("spawn")
         pool = ctx.Pool(workers, initializer=_init_worker, initargs=(cfg,))
     else:
@@ -290,7 +306,8 @@ def record(
             on_commit(writer)
 
     try:
-        for _ in range(2 * workers if pool is not None else 1):
+        ahead = (2 if include_cameras else LOOKAHEAD_PER_WORKER) * workers
+        for _ in range(ahead if pool is not None else 1):
             submit()
         while window and writer.num_episodes_from("oracle") + writer.num_pending < target:
             idx, handle = window.popleft()

@@ -50,6 +50,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--repo-id", default=None,
                     help="dataset repo id, '<user>/<name>' to push (default: local/ravens_<task>)")
     ap.add_argument("--workers", type=int, default=1, help="simulator processes (K >= 1); the result does not depend on K")
+    ap.add_argument("--in-process", action="store_true",
+                    help="with --workers 1: simulate in this process instead of a worker process (by default, on a "
+                         "machine with more than one CPU, writing overlaps the simulation of the next episodes)")
     ap.add_argument("--shard", type=_shard, default=(0, 1),
                     help="record shard i of n (i/n) of the seed range, for several machines; merge with --merge")
     ap.add_argument("--seed-split", choices=["train", "val", "test"], default="train",
@@ -119,7 +122,7 @@ def main(argv=None) -> int:
                 first_seed=args.first_seed, keep_failures=args.keep_failures,
                 include_cameras=args.include_cameras, heightmap_source=args.heightmap_source,
                 overwrite=args.overwrite, commit_every=args.commit_every, command=command,
-                progress=not args.no_progress,
+                progress=not args.no_progress, pipeline=False if args.in_process else None,
             )
             root = res.root
             write_card(root, repo_id)

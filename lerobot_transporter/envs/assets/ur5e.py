@@ -447,7 +447,9 @@ _LINK_INERTIA_SHAPES = [
     ((0, 0, 1), 0.045, 0.05),
 ]
 
-_SEGMENTS = 32
+#: Sides of the arm's cylinder visuals: 16 (TinyRenderer draws the arm in every camera image;
+#: 32 sides made a three-camera render 0.19 s instead of 0.14 s, with no visible gain at 640x480).
+_SEGMENTS = 16
 
 
 def _dh_step(i: int) -> np.ndarray:

@@ -99,6 +99,9 @@ class SweepingPiles(Task):
     max_steps = 20
     end_effector = "spatula"
     primitive = "push"
+    #: The pile's 50 blocks make ~200 resting contacts; the solver stops once converged
+    #: (2x faster episodes; oracle success unchanged, benchmarks/results/oracle_success.md).
+    solver_residual_threshold = 1e-4
     description = "push the pile of blocks into the green square"
     max_objects = N_BLOCKS + 1  # blocks + the zone outline
     #: See ``END_OVERSHOOT``; with ``adaptive`` and ``outside_only`` False and 0 here the
