@@ -150,12 +150,16 @@ def test_resume_continues_without_duplicates(tmp_path):
     assert list(seeds) == [1_000_000, 1_000_002, 1_000_004]
 
 
-def test_two_workers_same_dataset_as_one(recorded, tmp_path):
+@pytest.mark.parametrize("how", [dict(workers=2), dict(workers=1, pipeline=False), dict(workers=1, pipeline=True)],
+                         ids=["two-workers", "in-process", "pipelined"])
+def test_same_dataset_whatever_the_workers(recorded, tmp_path, how):
+    """K worker processes, or one worker process overlapping the writing, or simulation in
+    the recording process: the same seeds give the same dataset."""
     from lerobot_transporter.datasets.recorder import record
 
     root1, _ = recorded["block-insertion"]
-    root2 = tmp_path / "k2"
-    record("block-insertion", 2, root2, "local/block-insertion", workers=2, **ORTHO)
+    root2 = tmp_path / "other"
+    record("block-insertion", 2, root2, "local/block-insertion", **how, **ORTHO)
     _, a = plain_dump(root1, "local/block-insertion", tmp_path)
     _, b = plain_dump(root2, "local/block-insertion", tmp_path)
     assert sorted(a) == sorted(b)
