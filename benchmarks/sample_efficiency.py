@@ -243,6 +243,7 @@ def main(argv=None) -> None:
         for n in args.demos:
             run_dir = args.workdir / task / f"n{n}"
             train_s = train(task, n, demo_root, run_dir, args, save_every)
+            train_dir = run_dir / "train"
             val = {}
             for step in eval_steps:
                 ckpt = train_dir / "checkpoints" / f"{step:06d}" / "pretrained_model"

@@ -232,6 +232,11 @@ class Task:
                         break
         return matches
 
+    def oracle_matches(self, env, goal: Goal) -> np.ndarray:
+        """The (object, target) pairs the oracle may still use: ``_open_matches`` (objects
+        and targets already matched are taken out). Tasks override it to narrow the choice."""
+        return self._open_matches(env, goal)
+
     def oracle_poses(self, env) -> tuple[Pose, Pose] | None:
         """The stochastic demonstrator's next (pick, place) poses, or None when none.
 
@@ -241,7 +246,7 @@ class Task:
             return None
         goal = self.goals[0]
         _, height, seg = env.render_oracle()
-        matches = self._open_matches(env, goal)
+        matches = self.oracle_matches(env, goal)
         dists, nearest = [], []
         for i, (body, _) in enumerate(goal.objects):
             allowed = np.flatnonzero(matches[i])

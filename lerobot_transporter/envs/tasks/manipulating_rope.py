@@ -15,7 +15,7 @@ evenly along the open side, from corner (L/2, L/2) to (-L/2, L/2) of the square 
 bead-interval centres, z = 1 mm; the match matrix is identity OR anti-identity, so the
 rope may lie either way round. Reward = fraction of beads within 2 cm of a matched target.
 The oracle is the generic one (farthest bead from its nearest open target first,
-``rotations`` False), with Ravens' rope primitive: lift only ``lift_height`` = 2 cm and move
+``rotations`` False; its direction fixed per episode, see ``oracle_matches``), with Ravens' rope primitive: lift only ``lift_height`` = 2 cm and move
 at ``hold_speed`` = 0.001 rad per step while holding.
 
 Deliberate choices: Ravens steps a fixed 480 simulation steps after building the rope;
@@ -123,6 +123,7 @@ class ManipulatingRope(Task):
 
     def reset(self, env) -> None:
         super().reset(env)
+        self.oracle_direction: int | None = None
         world = env.world
         square_pose = self.require_random_pose(env, (ROPE_LENGTH, ROPE_LENGTH, 0.0), "the square")
         self.square_pose = square_pose
@@ -149,6 +150,25 @@ class ManipulatingRope(Task):
                 max_reward=1.0,
             )
         )
+
+    def oracle_matches(self, env, goal: Goal) -> np.ndarray:
+        """The generic oracle's open matches, restricted to one direction of the rope.
+
+        The reward accepts bead i on target i or on target n-1-i; the generic oracle lets
+        each bead take its nearer end independently, and on some seeds it then pulls the
+        rope towards one end and back (seed 62: 39 steps, total 0.25 at the 20-step limit).
+        The oracle therefore fixes the direction once per episode, at its first action, as
+        the permutation with the smaller summed bead-to-target distance, and keeps it."""
+        matches = self._open_matches(env, goal)
+        n = len(goal.objects)
+        if self.oracle_direction is None:
+            xyz = np.array([env.world.get_pose(b)[0] for b, _ in goal.objects])
+            tgt = np.array([t[0] for t in goal.targets])
+            forward = float(np.linalg.norm(xyz - tgt, axis=1).sum())
+            backward = float(np.linalg.norm(xyz - tgt[::-1], axis=1).sum())
+            self.oracle_direction = 0 if forward <= backward else 1
+        keep = np.eye(n, dtype=bool) if self.oracle_direction == 0 else np.eye(n, dtype=bool)[::-1]
+        return matches & keep
 
 
 __all__ = ["ManipulatingRope", "rope_targets", "rope_matches", "square_bars", "add_rope"]
