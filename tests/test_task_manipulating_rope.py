@@ -79,6 +79,28 @@ def test_partial_credit_and_tolerance():
     assert task.reward(env) == 0.0 and not task.done()
 
 
+@pytest.mark.parametrize("reverse", [False, True])
+def test_oracle_keeps_one_direction_of_the_rope(reverse):
+    """The oracle may send bead i to target i or to n-1-i (the reward takes either), but
+    it picks one direction per episode -- the nearer -- and keeps it after the rope moves."""
+    task, env, targets = _task_with_goal()
+    shift = g.quat_rotate(SQUARE[1], [0.0, 0.06, 0.0])  # 6 cm off the side: nothing matched
+    order = list(range(N_BEADS))[::-1] if reverse else list(range(N_BEADS))
+    for bead, j in enumerate(order):
+        env.world.poses[bead] = (targets[j][0] + shift, IDENT)
+    m = task.oracle_matches(env, task.goals[0])
+    expect = np.eye(N_BEADS, dtype=bool)[::-1] if reverse else np.eye(N_BEADS, dtype=bool)
+    np.testing.assert_array_equal(m, expect)
+    # the rope is dragged the other way round: the direction does not flip, matched beads drop out
+    for bead, j in enumerate(order[::-1]):
+        env.world.poses[bead] = (targets[j][0] + shift, IDENT)
+    env.world.poses[3] = (targets[order[3]][0], IDENT)
+    m2 = task.oracle_matches(env, task.goals[0])
+    expect[3, :] = False
+    expect[:, order[3]] = False
+    np.testing.assert_array_equal(m2, expect)
+
+
 def test_task_attributes_follow_the_rope_primitive():
     assert ManipulatingRope.lift_height == 0.02 and ManipulatingRope.hold_speed == 0.001
     assert ManipulatingRope.pos_eps == 0.02 and ManipulatingRope.max_steps == 20
@@ -116,7 +138,7 @@ def test_oracle_connects_the_square_one_seed():
 def test_oracle_connects_the_square():
     env = gym.make(TASK, heightmap_source="orthographic")
     try:
-        for seed in (1, 2, 3, 4):
+        for seed in (1, 2, 3, 4, 62):  # 62: the generic oracle's per-bead direction thrashed
             t = time.time()
             total, steps, info = run_oracle(env, seed)
             assert total == pytest.approx(1.0, abs=1e-6), f"seed {seed}: total {total} after {steps} steps"

@@ -120,6 +120,8 @@ class ManipulatingRope(Task):
     hold_speed = 0.001
     description = "manipulate the rope to connect the open ends of the square"
     max_objects = N_BEADS + 1  # beads + the square
+    #: The oracle's rope direction this episode: 0 bead i -> target i, 1 -> target n-1-i.
+    oracle_direction: int | None = None
 
     def reset(self, env) -> None:
         super().reset(env)
