@@ -99,9 +99,12 @@ class SweepingPiles(Task):
     max_steps = 20
     end_effector = "spatula"
     primitive = "push"
-    #: The pile's 50 blocks make ~200 resting contacts; the solver stops once converged
-    #: (2x faster episodes; oracle success unchanged, benchmarks/results/oracle_success.md).
-    solver_residual_threshold = 1e-4
+    #: The pile's 50 blocks make ~200 resting contacts and pybullet always ran all 50 solver
+    #: iterations; with a residual threshold the solver stops once converged. Measured per
+    #: step: 1.4 ms default, 0.6 ms at 1e-6, 0.5 ms at 1e-4; but at 1e-4 (and 1e-5) the oracle
+    #: ended seeds 52 and 186 one block short (0.98 at the 20-step limit), at 1e-6 it solves
+    #: both, as with the default (benchmarks/results/oracle_success_slow_tasks.md: 100 seeds).
+    solver_residual_threshold = 1e-6
     description = "push the pile of blocks into the green square"
     max_objects = N_BLOCKS + 1  # blocks + the zone outline
     #: See ``END_OVERSHOOT``; with ``adaptive`` and ``outside_only`` False and 0 here the
