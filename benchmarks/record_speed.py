@@ -4,6 +4,11 @@ For each task: episodes per hour with 1 and 2 workers (recording into a fresh da
 episodes simulated without writing (the writing overhead, side by side), and bytes per frame on
 disk with the maps only and with the raw cameras. Prints a markdown table.
 
+With 1 worker the recorder simulates in a worker process and writes in the main one, overlapping
+the two (its default on a multi-core machine); ``--in-process`` adds a row for the recorder
+simulating and writing in one process (``ravens-record --in-process``), where every write
+waits for the simulation and the reverse.
+
     HF_HUB_OFFLINE=1 .venv/bin/python benchmarks/record_speed.py --tasks block-insertion --episodes 3 \\
         --heightmap-source orthographic
 """
@@ -42,7 +47,8 @@ def render(rows, args, command) -> str:
     lines = [f"Command: `{command}`", "",
              f"Machine: {platform.machine()}, {__import__('os').cpu_count()} CPUs, Python {platform.python_version()}; "
              f"heightmap source: {args.heightmap_source}; episodes per run: {args.episodes}. The writing overhead "
-             "compares recording with 1 worker against simulating the same seeds without writing.", "",
+             "compares each 1-worker recording against simulating the same seeds without writing (in one "
+             "process); '1' overlaps writing with a worker process's simulation, '1 (in-process)' does both in one.", "",
              "| task | workers | stored | episodes | frames | episodes/h (recording) | sim-only episodes/h | writing overhead | commit s | MB/frame on disk |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for task, k, n, frames, wall, commit_s, sim, bpf, stored in rows:
@@ -63,6 +69,8 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", nargs="+", type=int, default=[1, 2])
     ap.add_argument("--heightmap-source", default="orthographic", choices=["orthographic", "cameras"])
     ap.add_argument("--skip-cameras", action="store_true", help="skip the --include-cameras size run")
+    ap.add_argument("--in-process", action="store_true",
+                    help="also record with 1 worker in-process (no pipelining), for comparison")
     ap.add_argument("--out", type=Path, default=None, help="markdown file, rewritten after every task")
     args = ap.parse_args(argv)
     command = "HF_HUB_OFFLINE=1 python benchmarks/record_speed.py " + " ".join(argv if argv is not None else sys.argv[1:])
@@ -74,17 +82,24 @@ def main(argv=None) -> int:
     rows = []
     tmp = Path(tempfile.mkdtemp(prefix="record_speed_"))
     try:
+        runs = [(k, None) for k in args.workers]
+        if args.in_process:
+            runs.insert(0, (1, False))
         for task in args.tasks:
-            for k in args.workers:
-                root = tmp / f"{task}-k{k}"
+            sim = float("nan")
+            for k, pipeline in runs:
+                root = tmp / f"{task}-k{k}-{pipeline}"
                 t0 = time.perf_counter()
                 res = record(task, args.episodes, root, "local/bench", workers=k, progress=False,
-                             heightmap_source=args.heightmap_source, commit_every=0)
+                             heightmap_source=args.heightmap_source, commit_every=0, pipeline=pipeline)
                 wall = time.perf_counter() - t0
                 seeds = [seed_for("train", i) for i in range(res.tried)]
                 frames = res.episodes and __import__("json").loads((root / "meta/info.json").read_text())["total_frames"]
-                sim = sim_only(task, seeds, args.heightmap_source, False) if k == 1 else float("nan")
-                rows.append((task, k, res.episodes, frames, wall, res.commit_s, sim, dir_bytes(root) / frames, "maps"))
+                if k == 1 and sim != sim:
+                    sim = sim_only(task, seeds, args.heightmap_source, False)
+                label = "1 (in-process)" if pipeline is False else str(k)
+                rows.append((task, label, res.episodes, frames, wall, res.commit_s, sim if k == 1 else float("nan"),
+                             dir_bytes(root) / frames, "maps"))
             if not args.skip_cameras:
                 root = tmp / f"{task}-cams"
                 res = record(task, 1, root, "local/bench", progress=False, heightmap_source=args.heightmap_source,

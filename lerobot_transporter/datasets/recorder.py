@@ -55,6 +55,9 @@ SPLIT_INDEX_SPAN = 400_000
 HEIGHTMAP_SOURCES = ("cameras", "orthographic")
 #: A commit may take at most this fraction of the recording time (auto commit policy).
 COMMIT_OVERHEAD = 0.05
+#: ...or this fraction when the workers leave a CPU free for the writing main process: commits
+#: then overlap the simulation, and frequent ones leave little to commit after the last episode.
+COMMIT_OVERHEAD_OVERLAPPED = 0.5
 #: ...but commit at least this often (seconds), and when pending frames exceed this many bytes.
 MAX_COMMIT_INTERVAL_S = 60.0
 MAX_PENDING_BYTES = 512 * 2**20
@@ -189,8 +192,9 @@ def record(
 ) -> RecordResult:
     """Record (or continue recording) ``episodes`` kept oracle episodes into ``root``.
 
-    ``commit_every``: 0 = automatic (commits take at most ``COMMIT_OVERHEAD`` of the time, at
-    least every ``MAX_COMMIT_INTERVAL_S``; the first episode is committed at once); k >= 1 =
+    ``commit_every``: 0 = automatic (commits take at most ``COMMIT_OVERHEAD`` of the time, or
+    ``COMMIT_OVERHEAD_OVERLAPPED`` when worker processes leave a CPU to the writer, at least
+    every ``MAX_COMMIT_INTERVAL_S``; the first episode is committed at once); k >= 1 =
     commit after every k kept episodes. A kill -9 loses only uncommitted episodes, which the
     next run records again.
 
@@ -288,6 +292,8 @@ def record(
             window.append((idx, seed))
         return True
 
+    overlapped = pool is not None and workers < (os.cpu_count() or 1)
+    commit_budget = COMMIT_OVERHEAD_OVERLAPPED if overlapped else COMMIT_OVERHEAD
     last_commit = time.perf_counter()
     committed_once = False
     kept_pending = 0
@@ -340,7 +346,7 @@ def record(
             else:
                 due = kept_pending > 0 and (
                     not committed_once
-                    or since * COMMIT_OVERHEAD >= writer.last_commit_s
+                    or since * commit_budget >= writer.last_commit_s
                     or since >= MAX_COMMIT_INTERVAL_S
                     or writer.pending_bytes >= MAX_PENDING_BYTES
                 )

@@ -68,7 +68,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--overwrite", action="store_true",
                     help="replace an existing dataset at --root recorded with other settings (datasets only)")
     ap.add_argument("--commit-every", type=int, default=0,
-                    help="commit after every k kept episodes; 0 (default) = automatic (<= 5%% overhead, >= every 60 s)")
+                    help="commit after every k kept episodes; 0 (default) = automatic (<= 5%% of the time, or <= 50%% "
+                         "when the writing overlaps the simulation on a free CPU; >= every 60 s)")
     ap.add_argument("--push", action="store_true", help="push to the Hub with LeRobot's push_to_hub when done")
     ap.add_argument("--private", action="store_true", help="with --push: create a private repo")
     ap.add_argument("--merge", nargs="+", type=Path, default=None, metavar="SHARD_ROOT",
