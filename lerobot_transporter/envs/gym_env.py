@@ -128,8 +128,6 @@ class RavensEnv(gym.Env):
         from .robot import UR5e
 
         self.world.reset()
-        if self.ravens_task.solver_residual_threshold is not None:
-            self.world.set_solver_residual(self.ravens_task.solver_residual_threshold)
         self.robot = UR5e(self.world.client, self.world.step, end_effector=self.ravens_task.end_effector)
         self.robot.reset()
         self.ravens_task.reset(self)

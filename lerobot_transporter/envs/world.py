@@ -105,16 +105,6 @@ class World:
             p.disconnect(self.client)
         self.client = None
 
-    def set_solver_residual(self, threshold: float) -> None:
-        """Let the constraint solver stop early: once the least-squares residual of an
-        iteration is below ``threshold`` the remaining of the 50 iterations are skipped.
-        Contact-rich scenes (rope beads, sweeping piles) converge in a few iterations at
-        rest, where the fixed 50 iterations were most of a step's cost. Lasts until
-        ``reset``."""
-        if not threshold > 0:
-            raise ValueError(f"solver residual threshold: expected a positive number, got {threshold!r}")
-        p.setPhysicsEngineParameter(solverResidualThreshold=float(threshold), physicsClientId=self.client)
-
     # ---------------------------------------------------------------- stepping
     def step(self) -> None:
         """Advance the simulation by exactly one step."""

@@ -111,11 +111,6 @@ class Task:
     description: str = ""
     #: Largest number of task bodies in any episode (ground-truth state padding).
     max_objects: int = 8
-    #: PyBullet's ``solverResidualThreshold`` for this task's episodes, or None for
-    #: PyBullet's default. With a threshold the constraint solver stops iterating once its
-    #: residual is below it instead of always running all 50 iterations (see
-    #: ``World.set_solver_residual``).
-    solver_residual_threshold: float | None = None
 
     def __init__(self, mode: str = "train"):
         if mode not in ("train", "val", "test"):

@@ -39,6 +39,12 @@ Measured on seed 0 (orthographic heightmaps): a fixed push end 3 cm past the cen
 (blade stops 2 cm before it) pushed the pile out of the far side and reached only 0.76 in
 20 pushes; the queue-aware stop alone solved it in 16 pushes (the end game oscillated,
 each push into the full zone spilling a block elsewhere); with the edge pushes, 10.
+
+Physics: pybullet's default solver (50 iterations every step) is kept. A residual threshold
+lets the solver stop once converged and made steps 2-3x cheaper (1.4 ms -> 0.5-0.6 ms with
+the pile's ~200 resting contacts), but it changes outcomes: at 1e-4 the oracle ended seeds 52
+and 186 one block short, at 1e-6 seeds 176 and 184 (98 of 100 seeds), all four solved with
+the default; the speed-up is not worth oracle episodes lost.
 """
 
 from __future__ import annotations
@@ -99,12 +105,6 @@ class SweepingPiles(Task):
     max_steps = 20
     end_effector = "spatula"
     primitive = "push"
-    #: The pile's 50 blocks make ~200 resting contacts and pybullet always ran all 50 solver
-    #: iterations; with a residual threshold the solver stops once converged. Measured per
-    #: step: 1.4 ms default, 0.6 ms at 1e-6, 0.5 ms at 1e-4; but at 1e-4 (and 1e-5) the oracle
-    #: ended seeds 52 and 186 one block short (0.98 at the 20-step limit), at 1e-6 it solves
-    #: both, as with the default (benchmarks/results/oracle_success_slow_tasks.md: 100 seeds).
-    solver_residual_threshold = 1e-6
     description = "push the pile of blocks into the green square"
     max_objects = N_BLOCKS + 1  # blocks + the zone outline
     #: See ``END_OVERSHOOT``; with ``adaptive`` and ``outside_only`` False and 0 here the
