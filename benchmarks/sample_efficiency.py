@@ -109,13 +109,17 @@ def _checkpoints(train_dir: Path) -> list[int]:
     return sorted(int(d.name) for d in root.iterdir() if d.name.isdigit()) if root.is_dir() else []
 
 
+def _place_head(task: str) -> str:
+    return "se3" if task == "block-insertion-sixdof" else "se2"
+
+
 def _same_run(cfg: dict, task: str, n: int, args) -> bool:
     """Whether a saved train_config.json was made with this invocation's settings (so it can be
     continued to more steps instead of retrained)."""
     pol = cfg.get("policy", {})
     return (cfg.get("batch_size") == args.batch_size and pol.get("lr") == args.lr
             and pol.get("width_divisor") == args.width_divisor and cfg.get("dataset", {}).get("episodes") == list(range(n))
-            and pol.get("place_head") == ("se3" if task == "block-insertion-sixdof" else "se2"))
+            and pol.get("place_head") == _place_head(task))
 
 
 def train(task: str, n: int, demo_root: Path, run_dir: Path, args, save_every: int) -> float | None:
@@ -144,8 +148,8 @@ def train(task: str, n: int, demo_root: Path, run_dir: Path, args, save_every: i
     else:
         subprocess.run(["rm", "-rf", str(train_dir)], check=True)
         episodes = json.dumps(list(range(n)))
-        head = ["--policy.place_head=se3"] if task == "block-insertion-sixdof" else []
-        run([str(BIN / "lerobot-train"), "--policy.type=transporter", *head, f"--policy.width_divisor={args.width_divisor}",
+        run([str(BIN / "lerobot-train"), "--policy.type=transporter", f"--policy.place_head={_place_head(task)}",
+             f"--policy.width_divisor={args.width_divisor}",
              f"--policy.lr={args.lr}", f"--policy.device={args.device}", f"--dataset.repo_id=local/ravens_{task}",
              f"--dataset.root={demo_root}", f"--dataset.episodes={episodes}", f"--steps={args.steps}",
              f"--batch_size={args.batch_size}", f"--save_freq={save_every}", "--env_eval_freq=0", "--num_workers=0",

@@ -87,7 +87,6 @@ def compute_qmaps(policy, batch: dict, pick_pixel=None) -> list[QMaps]:
     """
     import torch
 
-
     cfg = policy.config
     H, W = cfg.image_shape
     n = cfg.n_rotations
