@@ -76,7 +76,7 @@ def evaluate(ckpt: Path, task: str, args, seed: int, n: int, out: Path) -> float
 
 def pose_errors(ckpt: Path, task: str, args, seed: int, n: int) -> dict[str, float]:
     """Mean absolute errors of the first place pose ``select_action`` predicts vs the oracle's,
-    over ``n`` episodes from ``seed``: z [mm] and yaw, roll, pitch [deg] (``labels.se3_pose_errors``)."""
+    over ``n`` episodes from ``seed``: z [mm] and yaw, roll, pitch, tilt [deg] (``labels.se3_pose_errors``)."""
     import math
 
     import gymnasium as gym
@@ -89,7 +89,7 @@ def pose_errors(ckpt: Path, task: str, args, seed: int, n: int) -> dict[str, flo
 
     policy = load_policy(str(ckpt), device=args.device)
     env = gym.make(gym_id(task), heightmap_source=args.heightmap_source, mode="test")
-    errs = {"z": [], "yaw": [], "roll": [], "pitch": []}
+    errs = {"z": [], "yaw": [], "roll": [], "pitch": [], "tilt": []}
     try:
         for i in range(n):
             obs, _ = env.reset(seed=seed + i)
@@ -100,7 +100,8 @@ def pose_errors(ckpt: Path, task: str, args, seed: int, n: int) -> dict[str, flo
                 errs[k].append(float(v[0]))
     finally:
         env.close()
-    scale = {"z": 1000.0, "yaw": 180 / math.pi, "roll": 180 / math.pi, "pitch": 180 / math.pi}
+    scale = {"z": 1000.0, "yaw": 180 / math.pi, "roll": 180 / math.pi, "pitch": 180 / math.pi,
+             "tilt": 180 / math.pi}
     return {k: round(scale[k] * sum(v) / len(v), 2) for k, v in errs.items()}
 
 
@@ -113,13 +114,30 @@ def _place_head(task: str) -> str:
     return "se3" if task == "block-insertion-sixdof" else "se2"
 
 
+def _tilt_frame(task: str, args) -> str | None:
+    """The SE(3) head's ``se3_tilt_frame`` for ``task`` (None for SE(2) tasks)."""
+    return args.se3_tilt_frame if _place_head(task) == "se3" else None
+
+
+def _run_dir(args, task: str, n: int) -> Path:
+    """``workdir/task/n<demos>``; an SE(3) run with the non-default tilt frame gets its own
+    ``n<demos>_tilt-<frame>`` so both can sit side by side."""
+    frame = _tilt_frame(task, args)
+    return args.workdir / task / (f"n{n}" if frame in (None, "world") else f"n{n}_tilt-{frame}")
+
+
+def _row_key(r: dict) -> tuple:
+    return r["task"], r["demos"], r.get("steps"), r.get("tilt_frame")
+
+
 def _same_run(cfg: dict, task: str, n: int, args) -> bool:
     """Whether a saved train_config.json was made with this invocation's settings (so it can be
     continued to more steps instead of retrained)."""
     pol = cfg.get("policy", {})
+    same_frame = _place_head(task) != "se3" or pol.get("se3_tilt_frame", "yaw") == args.se3_tilt_frame
     return (cfg.get("batch_size") == args.batch_size and pol.get("lr") == args.lr
             and pol.get("width_divisor") == args.width_divisor and cfg.get("dataset", {}).get("episodes") == list(range(n))
-            and pol.get("place_head") == _place_head(task))
+            and pol.get("place_head") == _place_head(task) and same_frame)
 
 
 def train(task: str, n: int, demo_root: Path, run_dir: Path, args, save_every: int) -> float | None:
@@ -148,8 +166,9 @@ def train(task: str, n: int, demo_root: Path, run_dir: Path, args, save_every: i
     else:
         subprocess.run(["rm", "-rf", str(train_dir)], check=True)
         episodes = json.dumps(list(range(n)))
+        frame = [f"--policy.se3_tilt_frame={_tilt_frame(task, args)}"] if _tilt_frame(task, args) else []
         run([str(BIN / "lerobot-train"), "--policy.type=transporter", f"--policy.place_head={_place_head(task)}",
-             f"--policy.width_divisor={args.width_divisor}",
+             *frame, f"--policy.width_divisor={args.width_divisor}",
              f"--policy.lr={args.lr}", f"--policy.device={args.device}", f"--dataset.repo_id=local/ravens_{task}",
              f"--dataset.root={demo_root}", f"--dataset.episodes={episodes}", f"--steps={args.steps}",
              f"--batch_size={args.batch_size}", f"--save_freq={save_every}", "--env_eval_freq=0", "--num_workers=0",
@@ -161,7 +180,13 @@ def train(task: str, n: int, demo_root: Path, run_dir: Path, args, save_every: i
 
 
 def write_table(results: list[dict], args, argv, eval_steps) -> None:
+    """Write ``results`` (this invocation's rows, in order) merged into the rows already in
+    ``--out``'s JSON, re-read now so that invocations running side by side keep each other's rows."""
     args.out.parent.mkdir(parents=True, exist_ok=True)
+    json_path = args.out.with_suffix(".json")
+    on_disk = json.loads(json_path.read_text()) if json_path.is_file() else []
+    mine = {_row_key(r) for r in results}
+    results = [r for r in on_disk if _row_key(r) not in mine] + results
     settings = (f"{args.steps} steps, batch {args.batch_size}, width divisor {args.width_divisor}, lr {args.lr}, "
                 f"{args.heightmap_source} heightmaps, checkpoints {eval_steps} validated on {args.val_episodes} "
                 f"episodes (seeds {args.val_seed}+), best tested on {args.test_episodes} episodes (seeds 1000+), "
@@ -170,7 +195,7 @@ def write_table(results: list[dict], args, argv, eval_steps) -> None:
     for r in results:
         r.setdefault("command", command)
         r.setdefault("settings", settings)
-    args.out.with_suffix(".json").write_text(json.dumps(results, indent=1) + "\n")
+    json_path.write_text(json.dumps(results, indent=1) + "\n")
     commands = list(dict.fromkeys((r["command"], r["settings"]) for r in results))
     lines = ["Commands (rows accumulate across runs; each row names its command):", ""]
     lines += [f"{i + 1}. `{c}`: {st}." for i, (c, st) in enumerate(commands)]
@@ -184,20 +209,25 @@ def write_table(results: list[dict], args, argv, eval_steps) -> None:
         ref = paper[DEMO_COUNTS.index(r["demos"])] if paper and r["demos"] in DEMO_COUNTS else "-"
         vals = ", ".join(f"{s}: {100 * v:.1f}" for s, v in r["val"].items())
         train_s = "-" if r.get("train_s") is None else r["train_s"]
-        lines.append(f"| {r['task']} | {r['demos']} | {r.get('steps', '-')} | {100 * r['test']:.1f} | {ref} | {r['best_step']} | {vals} | {train_s} | {commands.index((r['command'], r['settings'])) + 1} |")
+        task = r["task"] + ("" if r.get("tilt_frame") in (None, "world") else f" (tilt frame {r['tilt_frame']})")
+        lines.append(f"| {task} | {r['demos']} | {r.get('steps', '-')} | {100 * r['test']:.1f} | {ref} | {r['best_step']} | {vals} | {train_s} | {commands.index((r['command'], r['settings'])) + 1} |")
     se3 = [r for r in results if "mae" in r]
     if se3:
         lines += [
             "",
             f"Place-pose mean absolute error of the best checkpoint's first action vs the oracle's, on the first "
-            f"{args.test_episodes} test seeds (paper appendix, 1000 demos: roll/pitch 3-4 deg, yaw about 10 deg):",
+            f"{args.test_episodes} test seeds (paper appendix, 1000 demos: roll/pitch 3-4 deg, yaw about 10 deg). "
+            "Roll, pitch and yaw are the Euler angles of the place rotation (the original code's, whatever "
+            "tilt frame the model was trained with); tilt is the angle between the predicted and the oracle's "
+            "swing (the rotation away from upright), free of yaw errors:",
             "",
-            "| task | demos | steps | z mm | roll deg | pitch deg | yaw deg |",
-            "|---|---|---|---|---|---|---|",
+            "| task | tilt frame | demos | steps | z mm | roll deg | pitch deg | yaw deg | tilt deg |",
+            "|---|---|---|---|---|---|---|---|---|",
         ]
         for r in se3:
             m = r["mae"]
-            lines.append(f"| {r['task']} | {r['demos']} | {r.get('steps', '-')} | {m['z']} | {m['roll']} | {m['pitch']} | {m['yaw']} |")
+            lines.append(f"| {r['task']} | {r.get('tilt_frame', 'yaw')} | {r['demos']} | {r.get('steps', '-')} | {m['z']} "
+                         f"| {m['roll']} | {m['pitch']} | {m['yaw']} | {m.get('tilt', '-')} |")
     args.out.write_text("\n".join(lines) + "\n")
     print("\n".join(lines), flush=True)
 
@@ -218,6 +248,8 @@ def main(argv=None) -> None:
     ap.add_argument("--heightmap-source", default="cameras", choices=["cameras", "orthographic"])
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--eval-batch-size", type=int, default=1)
+    ap.add_argument("--se3-tilt-frame", default="world", choices=["world", "yaw"],
+                    help="SE(3) tasks: the policy's se3_tilt_frame (yaw = the original code's labels)")
     ap.add_argument("--workdir", type=Path, default=Path("outputs/sample_efficiency"))
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/sample_efficiency.md"))
     ap.add_argument("--paper", action="store_true",
@@ -232,12 +264,10 @@ def main(argv=None) -> None:
         ap.error(f"--eval-steps: {max(eval_steps)} is beyond --steps {args.steps}")
     save_every = args.save_every or __import__("math").gcd(*eval_steps)
 
-    # Rows accumulate across invocations (keyed by task, demo count and schedule length): a rerun
-    # replaces its own rows and keeps the others, so the protocol can be run in pieces and a
-    # longer schedule sits next to a shorter one.
-    previous = json.loads(args.out.with_suffix(".json").read_text()) if args.out.with_suffix(".json").is_file() else []
-    results = [r for r in previous
-               if not (r["task"] in args.tasks and r["demos"] in args.demos and r.get("steps") == args.steps)]
+    # Rows accumulate across invocations (keyed by task, demo count, schedule length and SE(3)
+    # tilt frame; write_table merges): a rerun replaces its own rows and keeps the others, so the
+    # protocol can be run in pieces and a longer schedule sits next to a shorter one.
+    results = []
     for task in args.tasks:
         demo_root = args.workdir / task / "demos"
         # One recording per task: datasets with fewer demos use its first n episodes.
@@ -245,7 +275,7 @@ def main(argv=None) -> None:
         run([str(BIN / "ravens-record"), "--task", task, "--episodes", str(need), "--root", str(demo_root),
              "--heightmap-source", args.heightmap_source, "--no-progress"], args.workdir / task / "record.log")  # fmt: skip
         for n in args.demos:
-            run_dir = args.workdir / task / f"n{n}"
+            run_dir = _run_dir(args, task, n)
             train_s = train(task, n, demo_root, run_dir, args, save_every)
             train_dir = run_dir / "train"
             val = {}
@@ -257,7 +287,8 @@ def main(argv=None) -> None:
             test = evaluate(ckpt, task, args, 1000, args.test_episodes, run_dir / "test")
             row = {"task": task, "demos": n, "steps": args.steps, "val": val, "best_step": best, "test": test,
                    "train_s": train_s, "checkpoint": str(ckpt)}
-            if task == "block-insertion-sixdof":
+            if _tilt_frame(task, args):
+                row["tilt_frame"] = _tilt_frame(task, args)
                 row["mae"] = pose_errors(ckpt, task, args, 1000, args.test_episodes)
             results.append(row)
             print(json.dumps(row), flush=True)

@@ -21,9 +21,11 @@ from lerobot_transporter.policy import TransporterConfig
 from lerobot_transporter.policy.labels import (
     action_to_labels,
     image_transform_matrix,
+    quat_from_swing_twist,
     se3_labels,
     se3_labels_to_action,
     se3_pose_errors,
+    swing_twist,
     transform_pixels,
     transform_yaw,
     warp_nearest,
@@ -83,23 +85,69 @@ def relative_place_quats(action) -> torch.Tensor:
 # --------------------------------------------------------------------------------------
 
 
-def test_se3_labels_round_trip_exact():
+def decode(t, i: int, frame: str) -> np.ndarray:
+    """The relative place rotation of label ``i`` in ``frame``, composed by hand."""
+    r, p, yaw = float(t["roll"][i]), float(t["pitch"][i]), -float(t["theta"][i])
+    if frame == "yaw":
+        return geo.quat_from_euler(r, p, yaw)  # Rz(yaw) Ry(pitch) Rx(roll)
+    angle = math.hypot(r, p)
+    swing = [r / angle * math.sin(angle / 2), p / angle * math.sin(angle / 2), 0.0, math.cos(angle / 2)]
+    return geo.quat_multiply(swing, geo.quat_from_yaw(yaw))  # S(roll, pitch) Rz(yaw)
+
+
+@pytest.mark.parametrize("frame", ["world", "yaw"])
+def test_se3_labels_round_trip_exact(frame):
     """pose -> labels -> pose is exact (1e-5) when the pixels and the yaw sit on the grid."""
     rng = np.random.default_rng(0)
     ps, shape, n = 0.003125, (320, 160), 36
-    action = random_actions(64, ps, shape, rng, on_bins=n)
+    action = random_actions(64, ps, shape, rng, on_bins=n if frame == "yaw" else None)
+    if frame == "world":  # put the swing-twist yaw (not the Euler one) on the grid
+        g = relative_place_quats(action)
+        for i in range(64):
+            swing, twist = swing_twist(g[i].numpy())
+            q = quat_from_swing_twist(swing, round(twist / (2 * math.pi / n)) * 2 * math.pi / n)
+            action[i, 10:14] = torch.from_numpy(geo.quat_multiply(q, action[i, 3:7].numpy()))
     p0, p1, _ = action_to_labels(action, BOUNDS, ps, shape, n)
-    t = se3_labels(action, n)
+    t = se3_labels(action, n, tilt_frame=frame)
     assert t["bin"].dtype == torch.long and all(t[k].shape == (64,) for k in ("z", "roll", "pitch", "theta"))
     height = torch.full((64, *shape), 0.01, dtype=torch.float64)
-    out = se3_labels_to_action(p0, p1, t["bin"], t["z"], t["roll"], t["pitch"], height, BOUNDS, ps, n).double()
+    out = se3_labels_to_action(p0, p1, t["bin"], t["z"], t["roll"], t["pitch"], height, BOUNDS, ps, n,
+                               tilt_frame=frame).double()
     assert (out[:, [0, 1, 7, 8, 9]] - action[:, [0, 1, 7, 8, 9]]).abs().max() < 1e-5
     assert torch.allclose(out[:, 3:7], torch.tensor([0.0, 0, 0, 1], dtype=torch.float64).expand(64, 4))
     assert quat_dist(out[:, 10:14], relative_place_quats(action)) < 1e-5
-    # the decomposition itself: G = Rz(-theta) Ry(pitch) Rx(roll)
+    # the decomposition itself, composed by hand
     for i in range(8):
-        q = geo.quat_from_euler(float(t["roll"][i]), float(t["pitch"][i]), -float(t["theta"][i]))
-        assert geo.quat_angle(q, relative_place_quats(action[i:i + 1])[0].tolist()) < 1e-6
+        assert geo.quat_angle(decode(t, i, frame), relative_place_quats(action[i:i + 1])[0].tolist()) < 1e-6
+
+
+def test_se3_world_tilt_is_the_targets_alone():
+    """The oracle places an object picked at yaw c into a tilted target F with G = F Rz(-c).
+    The world-frame labels' roll / pitch are the target's swing whatever c is (the place
+    features can see them); the Euler labels in the place-yaw frame change with c (the
+    rotated query crop hides c) -- the reason "world" is the default."""
+    rng = np.random.default_rng(7)
+    for _ in range(10):
+        target = geo.quat_from_euler(*rng.uniform(-math.pi / 4, math.pi / 4, 2), rng.uniform(-math.pi, math.pi))
+        acts = []
+        for c in (0.0, math.pi / 2, 2.0):  # the object's yaw where it is picked
+            place = geo.quat_multiply(target, geo.quat_inverse(geo.quat_from_yaw(c)))
+            acts.append(torch.tensor([0.5, 0, 0.01, 0, 0, 0, 1, 0.5, 0.2, 0.1, *place], dtype=torch.float64))
+        action = torch.stack(acts)
+        world, euler = se3_labels(action, 36), se3_labels(action, 36, tilt_frame="yaw")
+        swing, _ = swing_twist(target)
+        assert torch.allclose(world["roll"], torch.full((3,), swing[0], dtype=torch.float64), atol=1e-9)
+        assert torch.allclose(world["pitch"], torch.full((3,), swing[1], dtype=torch.float64), atol=1e-9)
+        tilt = math.hypot(*swing)
+        if tilt > 0.2:  # a quarter turn of c swaps the Euler roll and pitch (up to sign)
+            assert (euler["roll"] - euler["roll"][0]).abs().max() > 0.05 or (euler["pitch"] - euler["pitch"][0]).abs().max() > 0.05
+
+
+def test_se3_tilt_frame_is_checked():
+    with pytest.raises(ValueError, match="tilt_frame"):
+        se3_labels(torch.zeros(1, 14), 36, tilt_frame="gripper")
+    with pytest.raises(ValueError, match="se3_tilt_frame"):
+        tiny_config(se3_tilt_frame="place")
 
 
 def test_se3_pose_errors():
@@ -107,6 +155,12 @@ def test_se3_pose_errors():
     b = pose_action((10, 10), 0.3, (20, 20), 0.12, 0.25, -0.1, -3.0, 0.003125).unsqueeze(0)
     e = se3_pose_errors(a, b)
     assert e["z"].item() == pytest.approx(0.02)
+    # tilt: the angle between the swings, blind to the yaw: same swing, other yaw -> 0; 0.05 rad
+    # further about the same horizontal axis -> 0.05
+    def world(swing, twist):
+        return torch.tensor([0.5, 0, 0.01, 0, 0, 0, 1, 0.5, 0.2, 0.1, *quat_from_swing_twist(swing, twist)])[None]
+    assert se3_pose_errors(world((0.3, -0.4), 1.0), world((0.3, -0.4), -2.0))["tilt"].item() == pytest.approx(0, abs=1e-7)
+    assert se3_pose_errors(world((0.3, -0.4), 1.0), world((0.33, -0.44), 1.0))["tilt"].item() == pytest.approx(0.05)
     assert e["roll"].item() == pytest.approx(0.05, abs=1e-9) and e["pitch"].item() == pytest.approx(0.0, abs=1e-9)
     assert e["yaw"].item() == pytest.approx(2 * math.pi - 6.0, abs=1e-9)
 
@@ -126,7 +180,8 @@ def test_se3_labels_pure_yaw_match_se2_bins():
     assert t["roll"].abs().max() < 1e-9 and t["pitch"].abs().max() < 1e-9
 
 
-def test_se3_labels_follow_the_se2_augmentation():
+@pytest.mark.parametrize("frame", ["world", "yaw"])
+def test_se3_labels_follow_the_se2_augmentation(frame):
     """Augment image + labels with an SE(2) transform, decode the labels: the result is the
     augmented 6DoF pose (pick and place rotated by Rz(a) about the image-centre axis)."""
     rng = np.random.default_rng(2)
@@ -150,17 +205,17 @@ def test_se3_labels_follow_the_se2_augmentation():
         warped = warp_nearest(img, m)
         r, c = q1[0].clamp(torch.tensor(0), torch.tensor([H - 1, W - 1]))
         assert warped[0, 0, r - 1:r + 2, c - 1:c + 2].sum() >= 1.0
-        t = se3_labels(action, n, aug_yaw=transform_yaw(m))
+        t = se3_labels(action, n, aug_yaw=transform_yaw(m), tilt_frame=frame)
         # the augmented 6DoF pose: world rotation Rz(a) of both poses
         rz = geo.quat_from_yaw(a)
         g_aug = geo.quat_multiply(geo.quat_multiply(rz, relative_place_quats(action)[0].tolist()),
                                   geo.quat_inverse(rz))
-        dec = geo.quat_from_euler(float(t["roll"][0]), float(t["pitch"][0]), -float(t["theta"][0]))
-        assert geo.quat_angle(dec, g_aug) < 1e-6
+        assert geo.quat_angle(decode(t, 0, frame), g_aug) < 1e-6
         assert t["z"][0].item() == pytest.approx(action[0, 9].item())  # the rotation is about z
         # the quantised decoding through the action is within half a bin of it
         height = torch.zeros(1, H, W, dtype=torch.float64)
-        out = se3_labels_to_action(q0, q1, t["bin"], t["z"], t["roll"], t["pitch"], height, BOUNDS, ps, n)
+        out = se3_labels_to_action(q0, q1, t["bin"], t["z"], t["roll"], t["pitch"], height, BOUNDS, ps, n,
+                                   tilt_frame=frame)
         assert geo.quat_angle(out[0, 10:14].double().tolist(), g_aug) <= math.pi / n + 1e-5
         xy1 = torch.tensor([0.25 + exact1[0, 1] * ps, -0.5 + exact1[0, 0] * ps])
         assert (out[0, 7:9].double() - xy1).abs().max() <= ps / 2 + 1e-6

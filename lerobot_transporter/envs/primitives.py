@@ -154,14 +154,19 @@ def pick_place(
 
 #: Height of the spatula tip during a push (m).
 PUSH_HEIGHT = 0.005
+#: Joint speed of the push's transit to above its start (rad per step), at 0.31 m where the
+#: spatula cannot touch the settled pile: twice Ravens' 0.01 (the transit was a quarter of a
+#: sweeping episode's simulation steps; benchmarks/results/sim_speed.md).
+PUSH_TRANSIT_SPEED = 0.02
 
 
 def push(world, robot, start, end, max_steps: int = PRIMITIVE_MAX_STEPS) -> PrimitiveResult:
     """Spatula push from ``start`` to ``end`` (only their x, y are used).
 
     As in Ravens: both ends at z = 0.005 m, the start moved 2 cm back and the end 5 cm
-    short along the push direction, spatula yaw along the direction; above the start,
-    down, one slow straight move to the end, then up.
+    short along the push direction, spatula yaw along the direction; above the start (at
+    ``PUSH_TRANSIT_SPEED``, twice Ravens' speed), down, one slow straight move to the end,
+    then up.
     """
     budget = _Budget(world, max_steps)
     p0 = np.array([start[0][0], start[0][1], PUSH_HEIGHT])
@@ -176,7 +181,7 @@ def push(world, robot, start, end, max_steps: int = PRIMITIVE_MAX_STEPS) -> Prim
     rot = quat_from_yaw(float(np.arctan2(v[1], v[0])))
     over0 = np.array([p0[0], p0[1], 0.31])
     over1 = np.array([p1[0], p1[1], 0.31])
-    ok = _move(robot, (over0, rot), budget, 0.01) and _move(robot, (p0, rot), budget, 0.01)
+    ok = _move(robot, (over0, rot), budget, PUSH_TRANSIT_SPEED) and _move(robot, (p0, rot), budget, 0.01)
     if ok:
         ok = _move(robot, (p1, rot), budget, 0.003)
     ok = _move(robot, (over1, rot), budget, 0.01) and ok

@@ -61,9 +61,17 @@ class TransporterConfig(PreTrainedConfig):
             cross-correlations over channel slices of se3_channels/3 (z 0:8, roll 8:16,
             pitch 16:24) are read in a window around the SE(2) place (the label in training,
             the argmax at inference) and mapped value by value through one MLP per DoF.
-            The place pose gets z [m, absolute world height], roll and pitch [rad] of
-            ``R = Rz(yaw) Ry(pitch) Rx(roll)`` relative to a pick at identity orientation
+            The place pose gets z [m, absolute world height] and a tilt (roll, pitch [rad],
+            in ``se3_tilt_frame``) of the rotation relative to a pick at identity orientation
             (``labels.se3_labels``).
+        se3_tilt_frame: how the place rotation R is split into the yaw (the bin) and the
+            regressed roll / pitch. "world" (default): swing-twist about world z,
+            ``R = S Rz(yaw)``, S the rotation by the vector (roll, pitch, 0) [rad] in world
+            axes -- the tilt of the target alone, which the place features can see. "yaw":
+            the original code's Euler split ``R = Rz(yaw) Ry(pitch) Rx(roll)``, whose roll and
+            pitch are in the place-yaw frame and so also depend on the object's yaw at the
+            pick, which the rotated query crop hides (on 6DoF block-insertion they differ from
+            the fixture's own roll / pitch by 25-30 deg on average; README, 6DoF section).
         se3_channels: output channels of the key and query FCNs with place_head="se3" [-]
             (24 in the paper); a multiple of 3, >= transport_channels.
         se3_window: side of the square pixel window of regression values around the place
@@ -105,6 +113,7 @@ class TransporterConfig(PreTrainedConfig):
     # SE(3) place head
     place_head: str = "se2"
     se3_channels: int = 24
+    se3_tilt_frame: str = "world"
     se3_window: int = 7
     se3_rotation_window: int = 1
     se3_mlp_width: int = 32
@@ -143,6 +152,8 @@ class TransporterConfig(PreTrainedConfig):
             raise ValueError(f"n_rotations: expected >= 1, got {self.n_rotations}")
         if self.place_head not in ("se2", "se3"):
             raise ValueError(f"place_head: expected 'se2' or 'se3', got {self.place_head!r}")
+        if self.se3_tilt_frame not in ("world", "yaw"):
+            raise ValueError(f"se3_tilt_frame: expected 'world' or 'yaw', got {self.se3_tilt_frame!r}")
         if self.se3_channels < self.transport_channels or self.se3_channels % 3:
             raise ValueError(f"se3_channels: expected a multiple of 3 >= transport_channels "
                              f"({self.transport_channels}), got {self.se3_channels}")

@@ -189,7 +189,7 @@ class TransporterPolicy(PreTrainedPolicy):
             raw, p0, p1, m = perturb(raw, p0, p1, rot_sigma=math.radians(cfg.aug_rotation_std_deg),
                                      return_transform=True)
             aug_yaw = transform_yaw(m)
-        targets = se3_labels(action, cfg.n_rotations, aug_yaw)
+        targets = se3_labels(action, cfg.n_rotations, aug_yaw, cfg.se3_tilt_frame)
         losses = self.losses_se3(raw, p0, p1, targets)
         per_sample = sum(losses[k] for k in names)
         info = {f"loss_{k}": float(losses[k].detach().mean()) for k in names}
@@ -246,7 +246,7 @@ class TransporterPolicy(PreTrainedPolicy):
         if cfg.place_head == "se3":
             z, roll, pitch = self.regress_se3(key, kernel, p1, rot)
             return se3_labels_to_action(p0, p1, rot, z, roll, pitch, height, cfg.bounds_array, cfg.pixel_size,
-                                        cfg.n_rotations)
+                                        cfg.n_rotations, cfg.se3_tilt_frame)
         return labels_to_action(p0, p1, rot, height, cfg.bounds_array, cfg.pixel_size, cfg.n_rotations)
 
     def regress_se3(self, key: Tensor, kernel: Tensor, p1: Tensor, rot: Tensor) -> tuple[Tensor, Tensor, Tensor]:
