@@ -119,22 +119,34 @@ def _tilt_frame(task: str, args) -> str | None:
     return args.se3_tilt_frame if _place_head(task) == "se3" else None
 
 
+def _networks(task: str, args) -> str | None:
+    """The SE(3) head's regression networks for ``task``: "separate" (the policy's default) or
+    "shared" (None for SE(2) tasks)."""
+    if _place_head(task) != "se3":
+        return None
+    return "shared" if args.se3_shared_networks else "separate"
+
+
 def _run_dir(args, task: str, n: int) -> Path:
-    """``workdir/task/n<demos>``; an SE(3) run with the non-default tilt frame gets its own
-    ``n<demos>_tilt-<frame>`` so both can sit side by side."""
-    frame = _tilt_frame(task, args)
-    return args.workdir / task / (f"n{n}" if frame in (None, "world") else f"n{n}_tilt-{frame}")
+    """``workdir/task/n<demos>``; an SE(3) run with non-default head settings gets its own
+    ``n<demos>[_shared][_tilt-yaw]`` so the variants can sit side by side."""
+    suffix = ("_shared" if _networks(task, args) == "shared" else "") + (
+        "_tilt-yaw" if _tilt_frame(task, args) == "yaw" else "")
+    return args.workdir / task / f"n{n}{suffix}"
 
 
 def _row_key(r: dict) -> tuple:
-    return r["task"], r["demos"], r.get("steps"), r.get("tilt_frame")
+    return r["task"], r["demos"], r.get("steps"), r.get("tilt_frame"), r.get("networks")
 
 
 def _same_run(cfg: dict, task: str, n: int, args) -> bool:
     """Whether a saved train_config.json was made with this invocation's settings (so it can be
     continued to more steps instead of retrained)."""
     pol = cfg.get("policy", {})
-    same_frame = _place_head(task) != "se3" or pol.get("se3_tilt_frame", "yaw") == args.se3_tilt_frame
+    # SE(3) runs made before these options existed used the Euler labels and one shared network
+    same_frame = _place_head(task) != "se3" or (
+        pol.get("se3_tilt_frame", "yaw") == args.se3_tilt_frame
+        and pol.get("se3_separate_networks", False) == (_networks(task, args) == "separate"))
     return (cfg.get("batch_size") == args.batch_size and pol.get("lr") == args.lr
             and pol.get("width_divisor") == args.width_divisor and cfg.get("dataset", {}).get("episodes") == list(range(n))
             and pol.get("place_head") == _place_head(task) and same_frame)
@@ -166,7 +178,9 @@ def train(task: str, n: int, demo_root: Path, run_dir: Path, args, save_every: i
     else:
         subprocess.run(["rm", "-rf", str(train_dir)], check=True)
         episodes = json.dumps(list(range(n)))
-        frame = [f"--policy.se3_tilt_frame={_tilt_frame(task, args)}"] if _tilt_frame(task, args) else []
+        frame = ([f"--policy.se3_tilt_frame={_tilt_frame(task, args)}",
+                  f"--policy.se3_separate_networks={str(_networks(task, args) == 'separate').lower()}"]
+                 if _tilt_frame(task, args) else [])
         run([str(BIN / "lerobot-train"), "--policy.type=transporter", f"--policy.place_head={_place_head(task)}",
              *frame, f"--policy.width_divisor={args.width_divisor}",
              f"--policy.lr={args.lr}", f"--policy.device={args.device}", f"--dataset.repo_id=local/ravens_{task}",
@@ -209,7 +223,12 @@ def write_table(results: list[dict], args, argv, eval_steps) -> None:
         ref = paper[DEMO_COUNTS.index(r["demos"])] if paper and r["demos"] in DEMO_COUNTS else "-"
         vals = ", ".join(f"{s}: {100 * v:.1f}" for s, v in r["val"].items())
         train_s = "-" if r.get("train_s") is None else r["train_s"]
-        task = r["task"] + ("" if r.get("tilt_frame") in (None, "world") else f" (tilt frame {r['tilt_frame']})")
+        variant = []
+        if r.get("networks") == "shared":
+            variant.append("shared networks")
+        if r.get("tilt_frame") == "yaw":
+            variant.append("Euler tilt labels")
+        task = r["task"] + (f" ({', '.join(variant)})" if variant else "")
         lines.append(f"| {task} | {r['demos']} | {r.get('steps', '-')} | {100 * r['test']:.1f} | {ref} | {r['best_step']} | {vals} | {train_s} | {commands.index((r['command'], r['settings'])) + 1} |")
     se3 = [r for r in results if "mae" in r]
     if se3:
@@ -221,12 +240,12 @@ def write_table(results: list[dict], args, argv, eval_steps) -> None:
             "tilt frame the model was trained with); tilt is the angle between the predicted and the oracle's "
             "swing (the rotation away from upright), free of yaw errors:",
             "",
-            "| task | tilt frame | demos | steps | z mm | roll deg | pitch deg | yaw deg | tilt deg |",
-            "|---|---|---|---|---|---|---|---|---|",
+            "| task | networks | tilt frame | demos | steps | z mm | roll deg | pitch deg | yaw deg | tilt deg |",
+            "|---|---|---|---|---|---|---|---|---|---|",
         ]
         for r in se3:
             m = r["mae"]
-            lines.append(f"| {r['task']} | {r.get('tilt_frame', 'yaw')} | {r['demos']} | {r.get('steps', '-')} | {m['z']} "
+            lines.append(f"| {r['task']} | {r.get('networks', 'shared')} | {r.get('tilt_frame', 'yaw')} | {r['demos']} | {r.get('steps', '-')} | {m['z']} "
                          f"| {m['roll']} | {m['pitch']} | {m['yaw']} | {m.get('tilt', '-')} |")
     args.out.write_text("\n".join(lines) + "\n")
     print("\n".join(lines), flush=True)
@@ -250,6 +269,9 @@ def main(argv=None) -> None:
     ap.add_argument("--eval-batch-size", type=int, default=1)
     ap.add_argument("--se3-tilt-frame", default="world", choices=["world", "yaw"],
                     help="SE(3) tasks: the policy's se3_tilt_frame (yaw = the original code's labels)")
+    ap.add_argument("--se3-shared-networks", action="store_true",
+                    help="SE(3) tasks: one key/query pair for the place logits and the regression "
+                         "(se3_separate_networks=false) instead of the paper's separate ones")
     ap.add_argument("--workdir", type=Path, default=Path("outputs/sample_efficiency"))
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/sample_efficiency.md"))
     ap.add_argument("--paper", action="store_true",
@@ -288,7 +310,7 @@ def main(argv=None) -> None:
             row = {"task": task, "demos": n, "steps": args.steps, "val": val, "best_step": best, "test": test,
                    "train_s": train_s, "checkpoint": str(ckpt)}
             if _tilt_frame(task, args):
-                row["tilt_frame"] = _tilt_frame(task, args)
+                row["tilt_frame"], row["networks"] = _tilt_frame(task, args), _networks(task, args)
                 row["mae"] = pose_errors(ckpt, task, args, 1000, args.test_episodes)
             results.append(row)
             print(json.dumps(row), flush=True)

@@ -266,8 +266,9 @@ def test_window_correlation_matches_full_correlation():
                             assert abs(win[b, j, dr + 2, dc + 2] - full[b, ks[b, j], r, c]) < 1e-4
 
 
-def test_head_shapes_and_gradient_flow():
-    cfg = tiny_config()
+@pytest.mark.parametrize("separate", [True, False])
+def test_head_shapes_and_gradient_flow(separate):
+    cfg = tiny_config(se3_separate_networks=separate)
     torch.manual_seed(0)
     policy = TransporterPolicy(cfg).train()
     H, W = cfg.image_shape
@@ -275,9 +276,10 @@ def test_head_shapes_and_gradient_flow():
     raw, _ = policy.inputs(batch)
     p0 = torch.tensor([[10, 5], [60, 30]])
     key, kernel = policy.transport.features(raw, p0)
-    assert key.shape == (2, 24, H + 16, W + 16) and kernel.shape == (2, 12, 24, 17, 17)
+    d = 3 if separate else 24  # the SE(2) pair's channels
+    assert key.shape == (2, d, H + 16, W + 16) and kernel.shape == (2, 12, d, 17, 17)
     assert policy.transport.logits(key, kernel).shape == (2, 12, H, W)
-    preds, valid = policy.transport.regress(key, kernel, torch.tensor([[0, 0], [40, 20]]), torch.tensor([0, 5]))
+    preds, valid = policy.transport.regress(raw, p0, torch.tensor([[0, 0], [40, 20]]), torch.tensor([0, 5]))
     assert set(preds) == set(SE3_DOFS) and all(p.shape == (2, 3, 7, 7) for p in preds.values())
     assert valid.shape == (2, 3, 7, 7) and int(valid[0].sum()) == 3 * 16 and bool(valid[1].all())
     loss, info = policy(batch)
@@ -286,10 +288,46 @@ def test_head_shapes_and_gradient_flow():
     loss.backward()
     for dof in SE3_DOFS:
         assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in policy.transport.mlps[dof].parameters())
-    for net in (policy.transport.key, policy.transport.query):
-        # the output bias gets the summed gradient of each output channel; channels 3..23
-        # carry only the regression losses
-        assert (net.head[1].conv3.bias.grad[3:24].abs() > 0).all()
+    # the output bias gets the summed gradient of each output channel
+    if separate:
+        for net in (policy.transport.key, policy.transport.query):  # the place cross-entropy's
+            assert (net.head[1].conv3.bias.grad.abs() > 0).all()
+        for net in (policy.transport.rpz_key, policy.transport.rpz_query):  # the regression's
+            assert net.head[1].conv3.bias.grad.shape == (24,) and (net.head[1].conv3.bias.grad.abs() > 0).all()
+    else:
+        for net in (policy.transport.key, policy.transport.query):
+            # channels 3..23 carry only the regression losses
+            assert (net.head[1].conv3.bias.grad[3:24].abs() > 0).all()
+
+
+def test_separate_regression_query_on_window_crops_only():
+    """The separate regression network runs its query on the window's 3 rotated crops only;
+    the values equal those of the query on all 12 crops, correlated with the reference
+    implementation, at the window's bins and pixels (wrapping bins, image borders)."""
+    cfg = tiny_config()
+    torch.manual_seed(0)
+    policy = TransporterPolicy(cfg).eval()
+    T = policy.transport
+    raw, _ = policy.inputs(random_batch(cfg, 2))
+    p0, p1, rot = torch.tensor([[10, 5], [60, 30]]), torch.tensor([[2, 38], [40, 20]]), torch.tensor([0, 11])
+    from lerobot_transporter.policy.labels import pad_and_normalize
+    from lerobot_transporter.policy.networks import rotated_crops, window_indices
+    with torch.no_grad():
+        preds, valid = T.regress(raw, p0, p1, rot, correlation="fft")
+        x = pad_and_normalize(raw, T.pad, T.pad)
+        crops = rotated_crops(x, p0, T.n_rotations, T.crop_size, T.pad)
+        q = T.rpz_query(crops.reshape(-1, *crops.shape[2:]))
+        q = torch.nn.functional.pad(q, (0, 1, 0, 1)).view(2, 12, 24, 17, 17)
+        key = T.rpz_key(x)
+        ks, _ = window_indices(p1, rot, 12, cfg.image_shape, 7, 1)
+        for dof, sl in T.slices.items():
+            full = correlate_reference(key[:, sl], q[:, :, sl])  # (B, 12, H, W)
+            full = torch.nn.functional.pad(full, (3, 3, 3, 3))
+            for b in range(2):
+                r, c = int(p1[b, 0]), int(p1[b, 1])
+                want = T.mlps[dof](full[b, ks[b], r:r + 7, c:c + 7])
+                got = preds[dof][b]
+                assert ((got - want).abs() * valid[b]).max() <= 1e-4 * want.abs().max().clamp_min(1.0)
 
 
 def test_fft_and_reference_agree_in_se3_policy():
@@ -300,8 +338,8 @@ def test_fft_and_reference_agree_in_se3_policy():
     p0, p1, rot = torch.tensor([[10, 5], [60, 30]]), torch.tensor([[20, 20], [3, 38]]), torch.tensor([0, 11])
     with torch.no_grad():
         key, kernel = policy.transport.features(raw, p0)
-        ref, _ = policy.transport.regress(key, kernel, p1, rot, correlation="reference")
-        fft, _ = policy.transport.regress(key, kernel, p1, rot, correlation="fft")
+        ref, _ = policy.transport.regress(raw, p0, p1, rot, correlation="reference")
+        fft, _ = policy.transport.regress(raw, p0, p1, rot, correlation="fft")
         lr, lf = policy.transport.logits(key, kernel, "reference"), policy.transport.logits(key, kernel, "fft")
     assert (lr - lf).abs().max() <= 1e-4 * lr.abs().max().clamp_min(1.0)
     for dof in SE3_DOFS:

@@ -56,10 +56,10 @@ class TransporterConfig(PreTrainedConfig):
 
     SE(3) place head (the paper's hybrid 6DoF model, facts §3.5)
         place_head: "se2" (default: the SE(2) model, x, y, yaw; place z read from the height
-            map) or "se3": the key/query FCNs get ``se3_channels`` outputs; channels
-            0:transport_channels give the SE(2) logits as before, and three more
+            map) or "se3": the SE(2) transport gives the place pixel and bin as before, and
+            a regression key/query pair with ``se3_channels`` outputs gives three
             cross-correlations over channel slices of se3_channels/3 (z 0:8, roll 8:16,
-            pitch 16:24) are read in a window around the SE(2) place (the label in training,
+            pitch 16:24), read in a window around the SE(2) place (the label in training,
             the argmax at inference) and mapped value by value through one MLP per DoF.
             The place pose gets z [m, absolute world height] and a tilt (roll, pitch [rad],
             in ``se3_tilt_frame``) of the rotation relative to a pick at identity orientation
@@ -72,7 +72,15 @@ class TransporterConfig(PreTrainedConfig):
             pitch are in the place-yaw frame and so also depend on the object's yaw at the
             pick, which the rotated query crop hides (on 6DoF block-insertion they differ from
             the fixture's own roll / pitch by 25-30 deg on average; README, 6DoF section).
-        se3_channels: output channels of the key and query FCNs with place_head="se3" [-]
+        se3_separate_networks: True (default): the regression has its own key / query FCNs with
+            se3_channels outputs, beside the SE(2) transport's transport_channels ones, as in
+            the paper's evaluated model ("both the classification loss and the regression loss
+            benefit from using separate networks") and the original code's rpz_model; its query
+            runs only on the 2 * se3_rotation_window + 1 crops of the window. False: one
+            key / query pair with se3_channels outputs serves both (the logits from channels
+            0:transport_channels), cheaper, but the regression's small gradients then share
+            every feature with the cross-entropy.
+        se3_channels: output channels of the (regression) key and query FCNs with place_head="se3" [-]
             (24 in the paper); a multiple of 3, >= transport_channels.
         se3_window: side of the square pixel window of regression values around the place
             pixel [px] (7 in the paper); odd. Training applies the loss to every value in the
@@ -114,6 +122,7 @@ class TransporterConfig(PreTrainedConfig):
     place_head: str = "se2"
     se3_channels: int = 24
     se3_tilt_frame: str = "world"
+    se3_separate_networks: bool = True
     se3_window: int = 7
     se3_rotation_window: int = 1
     se3_mlp_width: int = 32

@@ -42,7 +42,8 @@ class TransporterPolicy(PreTrainedPolicy):
         if config.place_head == "se3":
             self.transport = TransportSE3(config.n_rotations, config.crop_size, config.transport_channels,
                                           config.se3_channels, widths, config.correlation, config.se3_window,
-                                          config.se3_rotation_window, config.se3_mlp_width)
+                                          config.se3_rotation_window, config.se3_mlp_width,
+                                          config.se3_separate_networks)
         else:
             self.transport = Transport(config.n_rotations, config.crop_size, config.transport_channels, widths,
                                        config.correlation)
@@ -127,7 +128,7 @@ class TransporterPolicy(PreTrainedPolicy):
         key, kernel = self.transport.features(raw, p0)
         place = self.transport.logits(key, kernel).flatten(1)
         out["place"] = F.cross_entropy(place, (rot * h + p1[:, 0]) * w + p1[:, 1], reduction="none")
-        preds, valid = self.transport.regress(key, kernel, p1, rot)
+        preds, valid = self.transport.regress(raw, p0, p1, rot, features=(key, kernel))
         vf = valid.to(raw.dtype)
         for dof in SE3_DOFS:
             target = targets[dof].to(device=dev, dtype=raw.dtype).view(-1, 1, 1, 1).expand_as(preds[dof])
@@ -235,27 +236,29 @@ class TransporterPolicy(PreTrainedPolicy):
         rot = place // (h * w)
         rest = place % (h * w)
         p1 = torch.stack([rest // w, rest % w], dim=1)
-        return self.action_from_pixels(p0, p1, rot, height, key, kernel).unsqueeze(1)
+        return self.action_from_pixels(p0, p1, rot, height, raw, (key, kernel)).unsqueeze(1)
 
-    def action_from_pixels(self, p0: Tensor, p1: Tensor, rot: Tensor, height: Tensor, key: Tensor,
-                           kernel: Tensor) -> Tensor:
+    def action_from_pixels(self, p0: Tensor, p1: Tensor, rot: Tensor, height: Tensor, raw: Tensor,
+                           features: tuple[Tensor, Tensor] | None = None) -> Tensor:
         """(B, 14) action for chosen pick/place pixels and place bin: the SE(2) poses, or with
-        ``place_head="se3"`` the regressed place z, roll and pitch (read from the transport's
-        ``key`` / ``kernel`` features around the place)."""
+        ``place_head="se3"`` the regressed place z, roll and pitch (read around the place from
+        the inputs ``raw``; ``features`` = the transport's SE(2) key / kernels if computed)."""
         cfg = self.config
         if cfg.place_head == "se3":
-            z, roll, pitch = self.regress_se3(key, kernel, p1, rot)
+            with self._autocast(raw.device):
+                z, roll, pitch = self.regress_se3(raw, p0, p1, rot, features)
             return se3_labels_to_action(p0, p1, rot, z, roll, pitch, height, cfg.bounds_array, cfg.pixel_size,
                                         cfg.n_rotations, cfg.se3_tilt_frame)
         return labels_to_action(p0, p1, rot, height, cfg.bounds_array, cfg.pixel_size, cfg.n_rotations)
 
-    def regress_se3(self, key: Tensor, kernel: Tensor, p1: Tensor, rot: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-        """(z [m], roll [rad], pitch [rad]), each (B,): the MLP outputs averaged over the valid
-        window values around place pixel ``p1`` and bin ``rot``."""
-        preds, valid = self.transport.regress(key, kernel, p1, rot)
-        vf = valid.to(key.dtype)
+    def regress_se3(self, raw: Tensor, p0: Tensor, p1: Tensor, rot: Tensor,
+                    features: tuple[Tensor, Tensor] | None = None) -> tuple[Tensor, Tensor, Tensor]:
+        """(z [m], roll [rad], pitch [rad]), each (B,) float32: the MLP outputs averaged over the
+        valid window values around place pixel ``p1`` and bin ``rot``."""
+        preds, valid = self.transport.regress(raw, p0, p1, rot, features=features)
+        vf = valid.float()
         n = vf.flatten(1).sum(1).clamp_min(1.0)
-        return tuple((preds[d] * vf).flatten(1).sum(1) / n for d in SE3_DOFS)
+        return tuple((preds[d].float() * vf).flatten(1).sum(1) / n for d in SE3_DOFS)
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:

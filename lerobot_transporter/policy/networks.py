@@ -338,22 +338,32 @@ class RegressionMLP(nn.Module):
 class TransportSE3(Transport):
     """Hybrid SE(2)-classification / SE(3)-regression place head.
 
-    Key and query FCNs with ``channels`` (24) outputs. Channels ``0:logit_channels`` (0:3) give
-    the SE(2) place logits exactly as ``Transport``; three further cross-correlations over
-    channel slices of ``channels // 3`` (8) give one value per (bin, pixel) for each of z
-    (0:8), roll (8:16) and pitch (16:24) -- key and kernel use the same slice (the original
-    code pairs key 8:16 with kernel 16:24 for roll, which we take for a bug). The values are
-    read only in a ``window`` x ``window`` pixel, +-``rot_window`` bin neighbourhood and passed
-    one by one through a ``RegressionMLP`` per DoF.
+    The SE(2) place logits come from a key / query FCN pair with ``logit_channels`` (3) outputs,
+    exactly as ``Transport``. The regression reads a second pair with ``channels`` (24)
+    outputs: three cross-correlations over channel slices of ``channels // 3`` (8) give one
+    value per (bin, pixel) for each of z (0:8), roll (8:16) and pitch (16:24) -- key and kernel
+    use the same slice (the original code pairs key 8:16 with kernel 16:24 for roll, which we
+    take for a bug). The values are read only in a ``window`` x ``window`` pixel,
+    +-``rot_window`` bin neighbourhood and passed one by one through a ``RegressionMLP`` per DoF.
+
+    ``separate=True`` (the paper's evaluated model and the original's ``rpz_model``): the
+    regression pair is its own network (``rpz_key``, ``rpz_query``), whose query runs only on
+    the window's ``2 rot_window + 1`` rotated crops. ``separate=False``: one pair with
+    ``channels`` outputs serves both, the logits from its channels 0:logit_channels (cheaper;
+    the CE and the regression then share every feature, and z's slice 0:8 holds the logits).
     """
 
     def __init__(self, n_rotations: int = 36, crop_size: int = 64, logit_channels: int = 3, channels: int = 24,
                  widths: tuple[int, ...] = PAPER_WIDTHS, correlation: str = "fft", window: int = 7,
-                 rot_window: int = 1, mlp_width: int = 32):
-        super().__init__(n_rotations, crop_size, channels, widths, correlation)
+                 rot_window: int = 1, mlp_width: int = 32, separate: bool = True):
         if logit_channels > channels or channels % 3:
             raise ValueError(f"TransportSE3: need channels divisible by 3 and >= logit_channels, got "
                              f"{channels} / {logit_channels}")
+        super().__init__(n_rotations, crop_size, logit_channels if separate else channels, widths, correlation)
+        self.separate = separate
+        if separate:
+            self.rpz_key = ResNet43_8s(6, channels, widths)
+            self.rpz_query = ResNet43_8s(6, channels, widths)
         self.logit_channels = logit_channels
         self.window = window
         self.rot_window = rot_window
@@ -369,15 +379,37 @@ class TransportSE3(Transport):
         key, kernel = self.features(raw, p0)
         return self.logits(key, kernel, correlation)
 
-    def regress(self, key: Tensor, kernel: Tensor, p1: Tensor, bins: Tensor,
+    def regression_features(self, raw: Tensor, p0: Tensor, ks: Tensor,
+                            features: tuple[Tensor, Tensor] | None = None) -> tuple[Tensor, Tensor]:
+        """-> regression key (B, channels, H+2pad, W+2pad) and the kernels of bins ``ks`` (B, m)
+        (B, m, channels, crop+1, crop+1). With shared networks these are the SE(2) pair's
+        ``features`` (computed if not given) at bins ``ks``."""
+        if not self.separate:
+            key, kernel = features if features is not None else self.features(raw, p0)
+            B, n, C, kh, kw = kernel.shape
+            return key, torch.gather(kernel, 1, ks.view(B, -1, 1, 1, 1).expand(-1, -1, C, kh, kw))
+        x = pad_and_normalize(raw, self.pad, self.pad)
+        crops = rotated_crops(x, p0, self.n_rotations, self.crop_size, self.pad)
+        B, n, C, ch, cw = crops.shape
+        sel = torch.gather(crops, 1, ks.view(B, -1, 1, 1, 1).expand(-1, -1, C, ch, cw))
+        m = sel.shape[1]
+        q = self.rpz_query(sel.reshape(B * m, C, ch, cw))
+        q = F.pad(q, (0, 1, 0, 1)).view(B, m, q.shape[1], ch + 1, cw + 1)
+        return self.rpz_key(x), q
+
+    def regress(self, raw: Tensor, p0: Tensor, p1: Tensor, bins: Tensor, features: tuple[Tensor, Tensor] | None = None,
                 correlation: str | None = None) -> tuple[dict[str, Tensor], Tensor]:
         """-> ({dof: predictions (B, m, window, window)}, validity mask of the same shape), in the
-        window around place pixels ``p1`` (B, 2) and bins ``bins`` (B,)."""
-        H, W = key.shape[-2] - self.crop_size, key.shape[-1] - self.crop_size
+        window around place pixels ``p1`` (B, 2) and bins ``bins`` (B,) for picks ``p0`` (B, 2)
+        on inputs ``raw`` (B, 6, H, W); ``features`` = this head's ``features(raw, p0)`` when
+        already computed (used only with shared networks)."""
+        H, W = raw.shape[-2], raw.shape[-1]
         ks, valid = window_indices(p1, bins, self.n_rotations, (H, W), self.window, self.rot_window)
+        key, kernel = self.regression_features(raw, p0, ks, features)
+        own = torch.arange(ks.shape[1], device=ks.device).expand_as(ks)
         out = {}
         for dof, sl in self.slices.items():
-            values = correlate_window(key[:, sl], kernel[:, :, sl], p1, ks, self.window,
+            values = correlate_window(key[:, sl], kernel[:, :, sl], p1, own, self.window,
                                       correlation or self.correlation)
             out[dof] = self.mlps[dof](values)
         return out, valid

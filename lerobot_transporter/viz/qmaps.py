@@ -112,7 +112,7 @@ def compute_qmaps(policy, batch: dict, pick_pixel=None) -> list[QMaps]:
             rot = flat // (H * W)
             rest = flat % (H * W)
             p1 = torch.stack([rest // W, rest % W], dim=1)
-            action = policy.action_from_pixels(p0, p1, rot, height, key, kernel)  # as select_action
+            action = policy.action_from_pixels(p0, p1, rot, height, raw, (key, kernel))  # as select_action
     finally:
         policy.train(was_training)
     out = []
