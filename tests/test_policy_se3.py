@@ -346,6 +346,23 @@ def test_fft_and_reference_agree_in_se3_policy():
         assert (ref[dof] - fft[dof]).abs().max() <= 1e-4 * ref[dof].abs().max().clamp_min(1.0)
 
 
+def test_bfloat16_inference_with_the_separate_regression_networks():
+    """inference_dtype="bfloat16" runs the regression FCNs in bfloat16 too; the correlations
+    and MLPs stay float32, and the pose is a finite 6DoF one."""
+    cfg = tiny_config(inference_dtype="bfloat16")
+    torch.manual_seed(0)
+    policy = TransporterPolicy(cfg).eval()
+    seen = []
+    policy.transport.rpz_key.register_forward_hook(lambda m, i, o: seen.append(o.dtype))
+    policy.transport.mlps["z"].register_forward_hook(lambda m, i, o: seen.append(o.dtype))
+    batch = random_batch(cfg, 2)
+    del batch["action"]
+    a = policy.select_action(batch)
+    assert seen == [torch.bfloat16, torch.float32]
+    assert a.dtype == torch.float32 and torch.isfinite(a).all()
+    assert torch.allclose(a[:, 10:14].norm(dim=1), torch.ones(2), atol=1e-6)
+
+
 def test_select_action_returns_a_6dof_pose_and_skips_final_frames():
     cfg = tiny_config()
     torch.manual_seed(0)

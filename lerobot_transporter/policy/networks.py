@@ -408,8 +408,11 @@ class TransportSE3(Transport):
         key, kernel = self.regression_features(raw, p0, ks, features)
         own = torch.arange(ks.shape[1], device=ks.device).expand_as(ks)
         out = {}
-        for dof, sl in self.slices.items():
-            values = correlate_window(key[:, sl], kernel[:, :, sl], p1, own, self.window,
-                                      correlation or self.correlation)
-            out[dof] = self.mlps[dof](values)
+        # the correlations and MLPs stay float32 under a bfloat16 autocast of the FCNs
+        with torch.autocast(key.device.type, enabled=False):
+            key, kernel = key.float(), kernel.float()
+            for dof, sl in self.slices.items():
+                values = correlate_window(key[:, sl], kernel[:, :, sl], p1, own, self.window,
+                                          correlation or self.correlation)
+                out[dof] = self.mlps[dof](values)
         return out, valid
