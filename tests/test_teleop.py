@@ -339,11 +339,15 @@ def test_allowed_hosts():
 
 
 # ----------------------------------------------------------------------------- CLI + kill -9
-def start_cli(root: Path, *extra: str, port: int = 0) -> tuple[subprocess.Popen, str]:
+def start_cli(root: Path, *extra: str, port: int = 0, sigint_ignored: bool = False) -> tuple[subprocess.Popen, str]:
+    """Start ravens-teleop; ``sigint_ignored`` starts it the way a background job of a
+    non-interactive shell does, with SIGINT ignored."""
     cmd = [sys.executable, "-m", "lerobot_transporter.scripts.teleop", "--task", TASK, "--root", str(root),
            "--operator", "erin", "--repo-id", "local/cli", "--heightmap-source", "orthographic",
            "--port", str(port), *extra]
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=ENV)
+    pre = (lambda: signal.signal(signal.SIGINT, signal.SIG_IGN)) if sigint_ignored else None
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=ENV,
+                         preexec_fn=pre)
     deadline = time.time() + 120
     for line in p.stdout:
         m = re.search(r"listening on (http://\S+/)", line)
@@ -395,7 +399,8 @@ def test_cli_records_and_kill9_loses_only_the_open_episode(tmp_path):
         p.wait()
     assert load(root, "local/cli").num_episodes == 1  # the saved episode survives kill -9
 
-    p, url = start_cli(root)
+    # Ctrl-C stops it even when it was started with SIGINT ignored (a background job)
+    p, url = start_cli(root, sigint_ignored=True)
     try:
         _, d = http(url + "api/state")
         assert d["state"]["seed"] == TELEOP_FIRST_SEED + 2 and d["state"]["dataset_episodes"] == 1
@@ -404,7 +409,12 @@ def test_cli_records_and_kill9_loses_only_the_open_episode(tmp_path):
         assert http(url + "api/oracle")[0] == 404  # hints only when asked for
     finally:
         p.send_signal(signal.SIGINT)
-        p.wait(timeout=60)
+        assert p.wait(timeout=60) == 0
+    # and SIGTERM (docker stop, systemd, kill) stops it cleanly too
+    p, url = start_cli(root)
+    p.send_signal(signal.SIGTERM)
+    assert p.wait(timeout=60) == 0
+    assert load(root, "local/cli").num_episodes == 1
 
 
 def test_cli_help():

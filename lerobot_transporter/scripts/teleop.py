@@ -24,6 +24,7 @@ import argparse
 import asyncio
 import logging
 import shlex
+import signal
 import sys
 from pathlib import Path
 
@@ -51,6 +52,10 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     args = build_parser().parse_args(argv)
@@ -75,6 +80,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"ravens-teleop: recording {args.task} into {session.root} as {session.operator!r}", flush=True)
         print(f"ravens-teleop: listening on {url} (Ctrl-C to stop; saved episodes are committed)", flush=True)
 
+    # Ctrl-C (SIGINT) and SIGTERM both stop the server. A background job of a non-interactive
+    # shell inherits SIGINT ignored, and Python then keeps it ignored: set the handlers ourselves.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, _interrupt)
     try:
         asyncio.run(serve(session, args.host, args.port, oracle_hints=args.oracle_hints, on_ready=ready))
     except KeyboardInterrupt:
