@@ -178,11 +178,11 @@ def train(task: str, n: int, demo_root: Path, run_dir: Path, args, save_every: i
     else:
         subprocess.run(["rm", "-rf", str(train_dir)], check=True)
         episodes = json.dumps(list(range(n)))
-        frame = ([f"--policy.se3_tilt_frame={_tilt_frame(task, args)}",
-                  f"--policy.se3_separate_networks={str(_networks(task, args) == 'separate').lower()}"]
-                 if _tilt_frame(task, args) else [])
+        se3_flags = ([f"--policy.se3_tilt_frame={_tilt_frame(task, args)}",
+                      f"--policy.se3_separate_networks={str(_networks(task, args) == 'separate').lower()}"]
+                     if _place_head(task) == "se3" else [])
         run([str(BIN / "lerobot-train"), "--policy.type=transporter", f"--policy.place_head={_place_head(task)}",
-             *frame, f"--policy.width_divisor={args.width_divisor}",
+             *se3_flags, f"--policy.width_divisor={args.width_divisor}",
              f"--policy.lr={args.lr}", f"--policy.device={args.device}", f"--dataset.repo_id=local/ravens_{task}",
              f"--dataset.root={demo_root}", f"--dataset.episodes={episodes}", f"--steps={args.steps}",
              f"--batch_size={args.batch_size}", f"--save_freq={save_every}", "--env_eval_freq=0", "--num_workers=0",
@@ -286,8 +286,8 @@ def main(argv=None) -> None:
         ap.error(f"--eval-steps: {max(eval_steps)} is beyond --steps {args.steps}")
     save_every = args.save_every or __import__("math").gcd(*eval_steps)
 
-    # Rows accumulate across invocations (keyed by task, demo count, schedule length and SE(3)
-    # tilt frame; write_table merges): a rerun replaces its own rows and keeps the others, so the
+    # Rows accumulate across invocations (keyed by task, demo count, schedule length and the SE(3)
+    # head variant; write_table merges): a rerun replaces its own rows and keeps the others, so the
     # protocol can be run in pieces and a longer schedule sits next to a shorter one.
     results = []
     for task in args.tasks:
@@ -309,7 +309,7 @@ def main(argv=None) -> None:
             test = evaluate(ckpt, task, args, 1000, args.test_episodes, run_dir / "test")
             row = {"task": task, "demos": n, "steps": args.steps, "val": val, "best_step": best, "test": test,
                    "train_s": train_s, "checkpoint": str(ckpt)}
-            if _tilt_frame(task, args):
+            if _place_head(task) == "se3":
                 row["tilt_frame"], row["networks"] = _tilt_frame(task, args), _networks(task, args)
                 row["mae"] = pose_errors(ckpt, task, args, 1000, args.test_episodes)
             results.append(row)

@@ -310,6 +310,11 @@ def quat_from_swing_twist(swing, twist: float) -> np.ndarray:
     return geo.quat_multiply(s, geo.quat_from_yaw(twist))
 
 
+def _relative_place_rotation(a: np.ndarray) -> np.ndarray:
+    """``G = R_place R_pick^-1`` (quaternion xyzw) of one 14-number action."""
+    return geo.quat_multiply(geo.quat_normalize(a[10:14]), geo.quat_inverse(geo.quat_normalize(a[3:7])))
+
+
 def _split(g: np.ndarray, tilt_frame: str) -> tuple[float, float, float]:
     """Relative place rotation ``g`` -> (roll, pitch, yaw) [rad] in ``tilt_frame``."""
     if tilt_frame == "world":
@@ -345,7 +350,7 @@ def se3_labels(action, n_rotations: int, aug_yaw=None, tilt_frame: str = "world"
     an = a.numpy()
     euler = np.zeros((B, 3))
     for i in range(B):
-        g = geo.quat_multiply(geo.quat_normalize(an[i, 10:14]), geo.quat_inverse(geo.quat_normalize(an[i, 3:7])))
+        g = _relative_place_rotation(an[i])
         if yaws[i] != 0.0:
             rz = geo.quat_from_yaw(yaws[i])
             g = geo.quat_multiply(geo.quat_multiply(rz, g), geo.quat_inverse(rz))
@@ -409,6 +414,5 @@ def _swing_angle(pred: np.ndarray, target: np.ndarray) -> float:
     """Angle [rad] of the rotation between the swings (``swing_twist``) of two actions' place
     orientations relative to their picks."""
     def swing(a):
-        g = geo.quat_multiply(geo.quat_normalize(a[10:14]), geo.quat_inverse(geo.quat_normalize(a[3:7])))
-        return quat_from_swing_twist(swing_twist(g)[0], 0.0)
+        return quat_from_swing_twist(swing_twist(_relative_place_rotation(a))[0], 0.0)
     return geo.quat_angle(swing(pred), swing(target))

@@ -152,9 +152,11 @@ def rotation_offsets(n_rotations: int, crop_size: int, pad: int, device=None) ->
     return dr.to(device), dc.to(device)
 
 
-def rotated_crops(img: Tensor, p0: Tensor, n_rotations: int, crop_size: int, pad: int) -> Tensor:
+def rotated_crops(img: Tensor, p0: Tensor, n_rotations: int, crop_size: int, pad: int,
+                  bins: Tensor | None = None) -> Tensor:
     """The query crops: (B, C, Hp, Wp) padded+normalised images, pick pixels (B, 2) in UNPADDED
-    coordinates -> (B, n, C, crop, crop).
+    coordinates -> (B, n, C, crop, crop); with ``bins`` (B, m) only those bins' crops,
+    (B, m, C, crop, crop).
 
     Crop k is the image rotated about the pick pixel (``p0 + pad``) by ``+k 2pi/n`` with the
     output->input mapping ``src = pivot + R(theta_k) (q - pivot)`` (x = col, y = row), nearest
@@ -163,14 +165,16 @@ def rotated_crops(img: Tensor, p0: Tensor, n_rotations: int, crop_size: int, pad
     """
     B, C, Hp, Wp = img.shape
     dr, dc = rotation_offsets(n_rotations, crop_size, pad, img.device)  # (n, K)
-    r = p0[:, 0].view(B, 1, 1) + pad + dr.unsqueeze(0)  # (B, n, K)
-    c = p0[:, 1].view(B, 1, 1) + pad + dc.unsqueeze(0)
+    dr, dc = (dr.unsqueeze(0), dc.unsqueeze(0)) if bins is None else (dr[bins], dc[bins])  # (1 or B, m, K)
+    m = dr.shape[1]
+    r = p0[:, 0].view(B, 1, 1) + pad + dr  # (B, m, K)
+    c = p0[:, 1].view(B, 1, 1) + pad + dc
     valid = (r >= 0) & (r < Hp) & (c >= 0) & (c < Wp)
-    idx = (r.clamp(0, Hp - 1) * Wp + c.clamp(0, Wp - 1)).view(B, 1, -1)  # (B, 1, n*K)
+    idx = (r.clamp(0, Hp - 1) * Wp + c.clamp(0, Wp - 1)).view(B, 1, -1)  # (B, 1, m*K)
     flat = img.reshape(B, C, Hp * Wp)
-    out = torch.gather(flat, 2, idx.expand(B, C, idx.shape[-1]))  # (B, C, n*K)
+    out = torch.gather(flat, 2, idx.expand(B, C, idx.shape[-1]))  # (B, C, m*K)
     out = out * valid.view(B, 1, -1).to(img.dtype)
-    return out.view(B, C, n_rotations, crop_size, crop_size).permute(0, 2, 1, 3, 4)
+    return out.view(B, C, m, crop_size, crop_size).permute(0, 2, 1, 3, 4)
 
 
 def correlate_reference(key: Tensor, kernel: Tensor) -> Tensor:
@@ -389,11 +393,9 @@ class TransportSE3(Transport):
             B, n, C, kh, kw = kernel.shape
             return key, torch.gather(kernel, 1, ks.view(B, -1, 1, 1, 1).expand(-1, -1, C, kh, kw))
         x = pad_and_normalize(raw, self.pad, self.pad)
-        crops = rotated_crops(x, p0, self.n_rotations, self.crop_size, self.pad)
-        B, n, C, ch, cw = crops.shape
-        sel = torch.gather(crops, 1, ks.view(B, -1, 1, 1, 1).expand(-1, -1, C, ch, cw))
-        m = sel.shape[1]
-        q = self.rpz_query(sel.reshape(B * m, C, ch, cw))
+        crops = rotated_crops(x, p0, self.n_rotations, self.crop_size, self.pad, bins=ks)  # (B, m, C, c, c)
+        B, m, C, ch, cw = crops.shape
+        q = self.rpz_query(crops.reshape(B * m, C, ch, cw))
         q = F.pad(q, (0, 1, 0, 1)).view(B, m, q.shape[1], ch + 1, cw + 1)
         return self.rpz_key(x), q
 
