@@ -70,8 +70,7 @@ class TransporterConfig(PreTrainedConfig):
             axes -- the tilt of the target alone, which the place features can see. "yaw":
             the original code's Euler split ``R = Rz(yaw) Ry(pitch) Rx(roll)``, whose roll and
             pitch are in the place-yaw frame and so also depend on the object's yaw at the
-            pick, which the rotated query crop hides (on 6DoF block-insertion they differ from
-            the fixture's own roll / pitch by 25-30 deg on average; README, 6DoF section).
+            pick, which the rotated query crop hides (README, SE(3) placing).
         se3_separate_networks: True (default): the regression has its own key / query FCNs with
             se3_channels outputs, beside the SE(2) transport's transport_channels ones, as in
             the paper's evaluated model ("both the classification loss and the regression loss
