@@ -293,3 +293,69 @@ def test_episodes_of_different_lengths_keep_stats_consistent(tmp_path):
     ds = LeRobotDataset("local/mixed", root=tmp_path / "ds")
     assert ds.meta.total_episodes == 3 and ds.meta.total_frames == 2 + 4 + 2
     assert ds[3]["observation.heightmap"].shape == (320, 160)
+
+
+def _synthetic_episode(rng, steps: int, max_objects: int = 2) -> list[dict]:
+    def frame(done):
+        info = {"object_poses": np.zeros((max_objects, 7)), "object_sizes": np.zeros((max_objects, 3)),
+                "object_mask": np.zeros(max_objects, bool), "object_ids": -np.ones(max_objects, int),
+                "is_success": done}
+        obs = {"pixels": {"color": rng.integers(0, 255, (320, 160, 3), dtype=np.uint8)},
+               "heightmap": (rng.random((320, 160)) * 40).astype(np.float32),
+               "agent_pos": np.array([0.5, 0, 0.3, 0, 0, 0, 1], np.float32)}
+        return obs, info
+
+    obs_infos = [frame(t == steps) for t in range(steps + 1)]
+    act = np.r_[0.5, 0, 0, 0, 0, 0, 1, 0.5, 0, 0, 0, 0, 0, 1].astype(np.float32)
+    return F.episode_frames([o for o, _ in obs_infos], [act] * steps, [0.0] * steps, [i for _, i in obs_infos],
+                            "synthetic", max_objects=max_objects)
+
+
+def test_interrupted_or_refused_episode_write_keeps_the_others(tmp_path, monkeypatch):
+    """Episodes are written into the scratch session as they are added. Ctrl-C inside
+    LeRobot's save_episode keeps that (finished) episode pending and the commit rebuilds the
+    session from the kept frames; a frame LeRobot refuses drops only its own episode. Every
+    other episode is committed bit-exactly, in order."""
+    import lerobot.datasets.lerobot_dataset as lds
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_transporter.datasets.writer import DemoWriter, EpisodeMeta
+
+    feats = F.build_features(max_objects=2)
+    rng = np.random.default_rng(3)
+    episodes = [_synthetic_episode(rng, steps) for steps in (1, 2, 1, 1)]
+    w = DemoWriter.open(tmp_path / "ds", "local/interrupted", feats, identity={"task": "synthetic"})
+    meta = [EpisodeMeta(seed=s, split="train", total_reward=1.0, success=True) for s in range(5)]
+    w.add_episode(episodes[0], meta[0])
+    real_save = lds.LeRobotDataset.save_episode
+    calls = {"n": 0}
+
+    def interrupted_save(self, *a, **k):
+        calls["n"] += 1
+        if calls["n"] == 1:
+            raise KeyboardInterrupt
+        return real_save(self, *a, **k)
+
+    monkeypatch.setattr(lds.LeRobotDataset, "save_episode", interrupted_save)
+    with pytest.raises(KeyboardInterrupt):
+        w.add_episode(episodes[1], meta[1])
+    assert w.num_pending == 2
+    w.add_episode(episodes[2], meta[2])
+    bad = [dict(f) for f in episodes[3]]
+    bad[0]["observation.heightmap"] = np.zeros((10, 10), np.float32)
+    with pytest.raises(Exception):
+        w.add_episode(bad, meta[4])
+    assert w.num_pending == 3
+    assert w.commit() == 3
+    w.add_episode(episodes[3], meta[3])  # a new session after the commit
+    assert w.commit() == 1
+    w.close()
+    ds = LeRobotDataset("local/interrupted", root=tmp_path / "ds")
+    assert ds.meta.total_episodes == 4 and list(ds.meta.episodes["ravens/seed"]) == [0, 1, 2, 3]
+    want = [f for ep in episodes for f in ep]
+    assert len(ds) == len(want)
+    for i, f in enumerate(want):
+        got = ds[i]
+        assert np.array_equal(got["observation.heightmap"].numpy(), f["observation.heightmap"])
+        color = (got["observation.images.color"].numpy().transpose(1, 2, 0) * 255).round().astype(np.uint8)
+        assert np.array_equal(color, f["observation.images.color"])

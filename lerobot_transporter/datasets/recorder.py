@@ -32,6 +32,7 @@ seed order.
 from __future__ import annotations
 
 import logging
+import math
 import multiprocessing as mp
 import os
 import signal
@@ -53,17 +54,18 @@ SEED_STEP = 2
 #: Seed indices per split (the split's seeds are first + 2 * index, index < this).
 SPLIT_INDEX_SPAN = 400_000
 HEIGHTMAP_SOURCES = ("cameras", "orthographic")
-#: A commit may take at most this fraction of the recording time (auto commit policy).
+#: A commit (LeRobot's finalize, publishing, the next session's resume) may take at most this
+#: fraction of the recording time (auto commit policy). Episodes are written as they arrive
+#: (``DemoWriter.add_episode``), so a rare commit leaves little for the last one.
 COMMIT_OVERHEAD = 0.05
-#: ...or this fraction when the workers leave a CPU free for the writing main process: commits
-#: then overlap the simulation, and frequent ones leave little to commit after the last episode.
-COMMIT_OVERHEAD_OVERLAPPED = 0.5
 #: ...but commit at least this often (seconds), and when pending frames exceed this many bytes.
 MAX_COMMIT_INTERVAL_S = 60.0
 MAX_PENDING_BYTES = 512 * 2**20
 #: Episodes handed out ahead per worker process (so workers keep simulating during a commit);
-#: 2 with the raw cameras (about 20 MB per frame in flight).
+#: 2 with the raw cameras (about 20 MB per frame in flight). Without the cameras it grows to
+#: cover the last commit's duration (1.5x, in episodes of the mean simulation time), up to the max.
 LOOKAHEAD_PER_WORKER = 4
+MAX_LOOKAHEAD_PER_WORKER = 32
 
 
 def seed_for(split: str, index: int, first_seed: int | None = None) -> int:
@@ -192,9 +194,8 @@ def record(
 ) -> RecordResult:
     """Record (or continue recording) ``episodes`` kept oracle episodes into ``root``.
 
-    ``commit_every``: 0 = automatic (commits take at most ``COMMIT_OVERHEAD`` of the time, or
-    ``COMMIT_OVERHEAD_OVERLAPPED`` when worker processes leave a CPU to the writer, at least
-    every ``MAX_COMMIT_INTERVAL_S``; the first episode is committed at once); k >= 1 =
+    ``commit_every``: 0 = automatic (commits take at most ``COMMIT_OVERHEAD`` of the time, at
+    least every ``MAX_COMMIT_INTERVAL_S``; the first episode is committed at once); k >= 1 =
     commit after every k kept episodes. A kill -9 loses only uncommitted episodes, which the
     next run records again.
 
@@ -292,8 +293,24 @@ def record(
             window.append((idx, seed))
         return True
 
-    overlapped = pool is not None and workers < (os.cpu_count() or 1)
-    commit_budget = COMMIT_OVERHEAD_OVERLAPPED if overlapped else COMMIT_OVERHEAD
+    def lookahead() -> int:
+        """Episodes to keep handed out: enough that the workers do not run dry while the main
+        process commits (a commit's length grows with the dataset; the workers then idle)."""
+        if pool is None:
+            return 1
+        if include_cameras:
+            return 2 * workers
+        per = LOOKAHEAD_PER_WORKER
+        if result.tried and result.sim_s > 0 and writer.last_commit_s > 0:
+            per_episode = result.sim_s / result.tried / workers
+            per = max(per, math.ceil(1.5 * writer.last_commit_s / per_episode / workers) + 1)
+        return min(per, MAX_LOOKAHEAD_PER_WORKER) * workers
+
+    def refill() -> None:
+        while len(window) < lookahead() and submit():
+            pass
+
+    commit_budget = COMMIT_OVERHEAD
     last_commit = time.perf_counter()
     committed_once = False
     kept_pending = 0
@@ -312,13 +329,11 @@ def record(
             on_commit(writer)
 
     try:
-        ahead = (2 if include_cameras else LOOKAHEAD_PER_WORKER) * workers
-        for _ in range(ahead if pool is not None else 1):
-            submit()
+        refill()
         while window and writer.num_episodes_from("oracle") + writer.num_pending < target:
             idx, handle = window.popleft()
             res = handle.get() if pool is not None else simulate_episode(env, handle, include_cameras)
-            submit()
+            refill()
             result.tried += 1
             result.sim_s += res.sim_s
             pending_index = idx + 1

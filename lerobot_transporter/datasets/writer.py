@@ -9,15 +9,17 @@ Commit protocol
 LeRobot keeps its parquet writers open until ``finalize()`` and rewrites ``info.json`` /
 ``stats.json`` in place, so a process killed while a LeRobot session is open leaves footer-less,
 unreadable parquet files in ``root``. Therefore nothing is ever written into ``root`` by an open
-LeRobot session. Episodes are buffered (``add_episode``) and ``commit()`` then:
+LeRobot session. Between two commits, episodes go into a scratch session:
 
-1. builds a scratch copy of the dataset in ``root/.ravens/commit``: the finished data and
-   episode files are *hard links* (LeRobot never modifies them after ``finalize``; a resumed
-   session only adds new files), the small ``info.json`` / ``stats.json`` / ``tasks.parquet``
-   are copied;
-2. runs one LeRobot session there: ``resume`` -> ``add_frame``/``save_episode`` per episode ->
-   ``finalize``; adds the per-episode metadata columns to the new ``meta/episodes`` files;
-3. publishes: moves the new (complete) parquet files into ``root`` with atomic renames, then
+1. the first ``add_episode`` after a commit builds a scratch copy of the dataset in
+   ``root/.ravens/commit``: the finished data and episode files are *hard links* (LeRobot never
+   modifies them after ``finalize``; a resumed session only adds new files), the small
+   ``info.json`` / ``stats.json`` / ``tasks.parquet`` are copied;
+2. one LeRobot session runs there: ``resume``, then ``add_frame``/``save_episode`` as each
+   episode is added (the episode's frames are also kept in memory until the commit, to rebuild
+   the session if a write is interrupted); ``commit()`` calls ``finalize`` and adds the
+   per-episode metadata columns to the new ``meta/episodes`` files;
+3. ``commit()`` publishes: moves the new (complete) parquet files into ``root`` with atomic renames, then
    atomically replaces ``stats.json``, ``tasks.parquet`` and last ``info.json`` (LeRobot's view
    of the commit), then writes the manifest ``meta/ravens_recording.json`` (the tool's view).
 
@@ -237,6 +239,12 @@ class DemoWriter:
         self._pending: list[tuple[list[dict], EpisodeMeta]] = []
         self.pending_bytes = 0
         self.last_commit_s = 0.0
+        # the open scratch session of the next commit (see add_episode)
+        self._ds = None
+        self._first_index = 0
+        self._written = 0
+        self._broken = False
+        self._open_s = 0.0
 
     # ---------------------------------------------------------------- open
     @classmethod
@@ -392,7 +400,16 @@ class DemoWriter:
 
     # ---------------------------------------------------------------- write
     def add_episode(self, frames: list[dict], meta: EpisodeMeta) -> None:
-        """Buffer one episode (a list of LeRobot frames, ``task`` included); ``commit`` writes it."""
+        """Add one episode (a list of LeRobot frames, ``task`` included); ``commit`` publishes it.
+
+        The episode is written at once into the scratch session of the next commit (LeRobot's
+        ``add_frame`` / ``save_episode`` in ``root/.ravens/commit``, opened on the first
+        episode after a commit), so that work overlaps whatever the caller does next and the
+        commit is left with LeRobot's ``finalize`` and the publishing. The frames are also kept
+        in memory until the commit: an interrupted write (Ctrl-C inside ``save_episode``) marks
+        the session broken and the next ``add_episode`` or ``commit`` rebuilds it from them. A
+        frame LeRobot refuses raises here and drops only its own episode.
+        """
         if len(frames) < MIN_FRAMES:
             raise ValueError(
                 f"an episode needs at least {MIN_FRAMES} frames (one action and the final observation), "
@@ -402,32 +419,33 @@ class DemoWriter:
         self.pending_bytes += sum(
             v.nbytes for f in frames for v in f.values() if isinstance(v, np.ndarray)
         )
+        done = False
+        try:
+            if self._broken or self._written != len(self._pending) - 1:
+                self._rebuild_session(self._pending[:-1])
+            self._write_into_session(frames)
+            done = True
+        except Exception:
+            # a frame LeRobot refuses: drop the episode, and the session it may have half-entered
+            self._pending.pop()
+            self.pending_bytes -= sum(v.nbytes for f in frames for v in f.values() if isinstance(v, np.ndarray))
+            self._broken = True
+            raise
+        finally:
+            if not done:
+                self._broken = True  # KeyboardInterrupt: the episode stays pending, the session is rebuilt
 
-    def discard_pending(self) -> None:
-        self._pending.clear()
-        self.pending_bytes = 0
-
-    def commit(self, progress: dict | None = None) -> int:
-        """Write the buffered episodes into ``root`` atomically; returns how many were written.
-
-        ``progress`` (JSON-able) is stored in the manifest with the commit (the oracle recorder
-        keeps the next seed index there); a commit with no pending episode only updates it.
-        """
-        t0 = time.perf_counter()
-        if progress is not None:
-            self.manifest["progress"] = dict(progress)
-        if not self._pending:
-            _atomic_write_json(self.root / MANIFEST_PATH, self.manifest)
-            return 0
+    def _open_session(self):
+        """A LeRobot session resumed on a scratch copy of the committed dataset (step 1 of the
+        commit protocol)."""
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
-        import pandas as pd
 
+        t0 = time.perf_counter()
         root = self.root
         scratch = root / WORK_DIR / "commit"
         if scratch.exists():
             shutil.rmtree(scratch)
-        committed = list(self.manifest["committed"]["files"])
-        for rel in committed:
+        for rel in self.manifest["committed"]["files"]:
             dst = scratch / rel
             dst.parent.mkdir(parents=True, exist_ok=True)
             os.link(root / rel, dst)
@@ -435,16 +453,64 @@ class DemoWriter:
             if (root / rel).is_file():
                 (scratch / rel).parent.mkdir(parents=True, exist_ok=True)
                 shutil.copyfile(root / rel, scratch / rel)
+        self._ds = LeRobotDataset.resume(self.repo_id, root=scratch)
+        self._first_index = self._ds.meta.total_episodes
+        self._written = 0
+        self._open_s = time.perf_counter() - t0
+        return self._ds
 
-        ds = LeRobotDataset.resume(self.repo_id, root=scratch)
-        first_index = ds.meta.total_episodes
+    def _write_into_session(self, frames: list[dict]) -> None:
+        ds = self._ds if self._ds is not None else self._open_session()
+        for frame in frames:
+            ds.add_frame(dict(frame))
+        ds.save_episode()
+        self._written += 1
+
+    def _rebuild_session(self, episodes) -> None:
+        self._drop_session()
+        for frames, _meta in episodes:
+            self._write_into_session(frames)
+
+    def _drop_session(self) -> None:
+        self._ds = None
+        self._written = 0
+        self._broken = False
+        shutil.rmtree(self.root / WORK_DIR, ignore_errors=True)
+
+    def discard_pending(self) -> None:
+        """Forget the episodes added since the last commit (and their scratch session)."""
+        self._pending.clear()
+        self.pending_bytes = 0
+        if self._ds is not None or self._broken:
+            self._drop_session()
+
+    def commit(self, progress: dict | None = None) -> int:
+        """Publish the episodes added since the last commit into ``root`` atomically; returns how
+        many were written.
+
+        ``progress`` (JSON-able) is stored in the manifest with the commit (the oracle recorder
+        keeps the next seed index there); a commit with no pending episode only updates it.
+        ``last_commit_s`` is then the commit's duration plus the opening of its session.
+        """
+        t0 = time.perf_counter()
+        if progress is not None:
+            self.manifest["progress"] = dict(progress)
+        if not self._pending:
+            _atomic_write_json(self.root / MANIFEST_PATH, self.manifest)
+            return 0
+        import pandas as pd
+
+        root = self.root
         try:
-            for frames, _meta in self._pending:
-                for frame in frames:
-                    ds.add_frame(dict(frame))
-                ds.save_episode()
-        finally:
+            if self._broken or self._ds is None or self._written != len(self._pending):
+                self._rebuild_session(self._pending)  # after an interrupted write
+            ds, first_index, scratch = self._ds, self._first_index, root / WORK_DIR / "commit"
+            committed = list(self.manifest["committed"]["files"])
             ds.finalize()
+        except BaseException:
+            self._broken = True  # the next commit rebuilds the session from the kept frames
+            raise
+        self._ds = None
         new_files = [rel for rel in _list_tracked(scratch) if rel not in set(committed)]
         # per-episode metadata: extra columns in the new meta/episodes files
         extra = {first_index + k: m.as_columns() for k, (_f, m) in enumerate(self._pending)}
@@ -484,10 +550,11 @@ class DemoWriter:
             "tasks": _read_tasks(root),
         }
         _atomic_write_json(root / MANIFEST_PATH, self.manifest)
-        shutil.rmtree(root / WORK_DIR, ignore_errors=True)
         n = len(self._pending)
-        self.discard_pending()
-        self.last_commit_s = time.perf_counter() - t0
+        self._pending.clear()
+        self.pending_bytes = 0
+        self._drop_session()
+        self.last_commit_s = time.perf_counter() - t0 + self._open_s
         return n
 
     def close(self, commit: bool = True) -> None:
