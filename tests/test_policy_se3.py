@@ -266,9 +266,32 @@ def test_window_correlation_matches_full_correlation():
                             assert abs(win[b, j, dr + 2, dc + 2] - full[b, ks[b, j], r, c]) < 1e-4
 
 
-@pytest.mark.parametrize("separate", [True, False])
-def test_head_shapes_and_gradient_flow(separate):
-    cfg = tiny_config(se3_separate_networks=separate)
+def test_per_channel_window_correlation_splits_the_summed_one():
+    """``per_channel`` gives each channel's correlation (from the reference, channel by
+    channel) at the window; their sum is the summed correlation."""
+    g = torch.Generator().manual_seed(1)
+    key = torch.randn(2, 4, 30, 26, generator=g)
+    kernel = torch.randn(2, 5, 4, 9, 9, generator=g)
+    p1 = torch.tensor([[3, 16], [10, 9]])
+    ks = torch.tensor([[4, 0, 1], [1, 2, 3]])
+    for name in ("reference", "grouped", "fft"):
+        per = correlate_window(key, kernel, p1, ks, 5, name, per_channel=True)
+        assert per.shape == (2, 3, 5, 5, 4)
+        summed = correlate_window(key, kernel, p1, ks, 5, name)
+        assert (per.sum(-1) - summed).abs().max() < 1e-3
+        for c in range(4):
+            one = correlate_window(key[:, c:c + 1], kernel[:, :, c:c + 1], p1, ks, 5, "reference")
+            assert (per[..., c] - one).abs().max() < 1e-3
+
+
+def test_se3_values_is_checked():
+    with pytest.raises(ValueError, match="se3_values"):
+        tiny_config(se3_values="concat")
+
+
+@pytest.mark.parametrize("separate,values", [(True, "summed"), (False, "summed"), (True, "per_channel")])
+def test_head_shapes_and_gradient_flow(separate, values):
+    cfg = tiny_config(se3_separate_networks=separate, se3_values=values)
     torch.manual_seed(0)
     policy = TransporterPolicy(cfg).train()
     H, W = cfg.image_shape

@@ -86,6 +86,11 @@ class TransporterConfig(PreTrainedConfig):
             window; inference averages the MLP outputs over it.
         se3_rotation_window: half-width of the rotation-bin window [bins] (+-1 in the paper).
         se3_mlp_width: width of the two hidden layers of each per-DoF MLP [-] (32).
+        se3_values: what each DoF's MLP reads at a window position. "summed" (default, the
+            paper's evaluated model): the one value of the cross-correlation over the DoF's
+            se3_channels/3 channels. "per_channel": the se3_channels/3 values of the
+            channels correlated one by one (a depthwise correlation), into an MLP with that
+            many inputs -- one of the variants the paper's appendix reports working.
         se3_loss_weight: weight of each Huber loss (z, roll, pitch) added to the SE(2)
             cross-entropy [-] (10 in the original code).
         se3_huber_delta: Huber threshold, in the label's unit (m for z, rad for roll/pitch) [-]
@@ -125,6 +130,7 @@ class TransporterConfig(PreTrainedConfig):
     se3_window: int = 7
     se3_rotation_window: int = 1
     se3_mlp_width: int = 32
+    se3_values: str = "summed"
     se3_loss_weight: float = 10.0
     se3_huber_delta: float = 1.0
 
@@ -165,6 +171,8 @@ class TransporterConfig(PreTrainedConfig):
         if self.se3_channels < self.transport_channels or self.se3_channels % 3:
             raise ValueError(f"se3_channels: expected a multiple of 3 >= transport_channels "
                              f"({self.transport_channels}), got {self.se3_channels}")
+        if self.se3_values not in ("summed", "per_channel"):
+            raise ValueError(f"se3_values: expected 'summed' or 'per_channel', got {self.se3_values!r}")
         if self.se3_window < 1 or self.se3_window % 2 == 0:
             raise ValueError(f"se3_window: expected a positive odd number of px, got {self.se3_window}")
         if self.se3_rotation_window < 0 or 2 * self.se3_rotation_window + 1 > self.n_rotations:

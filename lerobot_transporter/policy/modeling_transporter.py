@@ -43,7 +43,7 @@ class TransporterPolicy(PreTrainedPolicy):
             self.transport = TransportSE3(config.n_rotations, config.crop_size, config.transport_channels,
                                           config.se3_channels, widths, config.correlation, config.se3_window,
                                           config.se3_rotation_window, config.se3_mlp_width,
-                                          config.se3_separate_networks)
+                                          config.se3_separate_networks, config.se3_values)
         else:
             self.transport = Transport(config.n_rotations, config.crop_size, config.transport_channels, widths,
                                        config.correlation)
@@ -128,8 +128,19 @@ class TransporterPolicy(PreTrainedPolicy):
         key, kernel = self.transport.features(raw, p0)
         place = self.transport.logits(key, kernel).flatten(1)
         out["place"] = F.cross_entropy(place, (rot * h + p1[:, 0]) * w + p1[:, 1], reduction="none")
-        preds, valid = self.transport.regress(raw, p0, p1, rot, features=(key, kernel))
+        out.update(self.regression_losses(raw, p0, p1, targets, features=(key, kernel)))
+        return out
+
+    def regression_losses(self, raw: Tensor, p0: Tensor, p1: Tensor, targets: dict[str, Tensor],
+                          features: tuple[Tensor, Tensor] | None = None) -> dict[str, Tensor]:
+        """{dof: (B,)}: ``se3_loss_weight`` x the Huber loss of the regressed z / roll / pitch
+        averaged over the valid window values around the labelled place pixel ``p1`` and bin
+        ``targets["bin"]`` (``features``: the SE(2) transport's, reused with shared networks)."""
+        cfg = self.config
+        dev = raw.device
+        preds, valid = self.transport.regress(raw, p0.to(dev), p1.to(dev), targets["bin"].to(dev), features=features)
         vf = valid.to(raw.dtype)
+        out = {}
         for dof in SE3_DOFS:
             target = targets[dof].to(device=dev, dtype=raw.dtype).view(-1, 1, 1, 1).expand_as(preds[dof])
             hub = F.huber_loss(preds[dof], target, delta=cfg.se3_huber_delta, reduction="none")

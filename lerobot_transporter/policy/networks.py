@@ -306,10 +306,11 @@ def window_indices(p1: Tensor, bins: Tensor, n_rotations: int, shape: tuple[int,
 
 
 def correlate_window(key: Tensor, kernel: Tensor, p1: Tensor, ks: Tensor, window: int,
-                     correlation: str = "fft") -> Tensor:
+                     correlation: str = "fft", per_channel: bool = False) -> Tensor:
     """Correlation values only in a window: key (B, C, H+kh-1, W+kw-1), kernels (B, n, C, kh, kw),
     centres p1 (B, 2) (unpadded output pixels), bins ks (B, m) -> (B, m, window, window), equal to
     ``correlate_*(key, kernel)[b, ks[b], p1 +- window//2]`` (0-extended outside the image).
+    ``per_channel``: the C channels correlated one by one (not summed) -> (B, m, window, window, C).
 
     Each sample's key patch covering the window is cut out (the key zero-padded by window//2)
     and correlated with the m selected kernels by the chosen implementation."""
@@ -318,17 +319,25 @@ def correlate_window(key: Tensor, kernel: Tensor, p1: Tensor, ks: Tensor, window
     keyp = F.pad(key, (h, h, h, h))
     patches = torch.stack([keyp[b, :, int(p1[b, 0]):int(p1[b, 0]) + kh + 2 * h,
                                 int(p1[b, 1]):int(p1[b, 1]) + kw + 2 * h] for b in range(B)])
+    m = ks.shape[1]
     sel = torch.gather(kernel, 1, ks.view(B, -1, 1, 1, 1).expand(-1, -1, C, kh, kw))
-    return CORRELATIONS[correlation](patches, sel)
+    if not per_channel:
+        return CORRELATIONS[correlation](patches, sel)
+    # each channel its own sample of a 1-channel correlation
+    out = CORRELATIONS[correlation](patches.reshape(B * C, 1, *patches.shape[-2:]),
+                                    sel.transpose(1, 2).reshape(B * C, m, 1, kh, kw))
+    return out.view(B, C, m, window, window).permute(0, 2, 3, 4, 1)
 
 
 class RegressionMLP(nn.Module):
     """Per-value MLP 1 -> width -> width -> 1 with ReLU (the paper's f(.), one per DoF);
-    weights ~ N(0, 0.05^2) (Keras 'normal'), zero biases. Maps (...) -> (...)."""
+    weights ~ N(0, 0.05^2) (Keras 'normal'), zero biases. Maps (...) -> (...); with
+    ``inputs`` > 1 it reads that many values per position: (..., inputs) -> (...)."""
 
-    def __init__(self, width: int = 32):
+    def __init__(self, width: int = 32, inputs: int = 1):
         super().__init__()
-        self.net = nn.Sequential(nn.Linear(1, width), nn.ReLU(), nn.Linear(width, width), nn.ReLU(),
+        self.inputs = inputs
+        self.net = nn.Sequential(nn.Linear(inputs, width), nn.ReLU(), nn.Linear(width, width), nn.ReLU(),
                                  nn.Linear(width, 1))
         for m in self.net:
             if isinstance(m, nn.Linear):
@@ -336,7 +345,7 @@ class RegressionMLP(nn.Module):
                 nn.init.zeros_(m.bias)
 
     def forward(self, x: Tensor) -> Tensor:
-        return self.net(x.unsqueeze(-1)).squeeze(-1)
+        return self.net(x.unsqueeze(-1) if self.inputs == 1 else x).squeeze(-1)
 
 
 class TransportSE3(Transport):
@@ -349,6 +358,8 @@ class TransportSE3(Transport):
     use the same slice (the original code pairs key 8:16 with kernel 16:24 for roll, which we
     take for a bug). The values are read only in a ``window`` x ``window`` pixel,
     +-``rot_window`` bin neighbourhood and passed one by one through a ``RegressionMLP`` per DoF.
+    ``values="per_channel"``: the slice's channels are correlated one by one and the MLP reads
+    their ``channels // 3`` values per position.
 
     ``separate=True`` (the paper's evaluated model and the original's ``rpz_model``): the
     regression pair is its own network (``rpz_key``, ``rpz_query``), whose query runs only on
@@ -359,7 +370,7 @@ class TransportSE3(Transport):
 
     def __init__(self, n_rotations: int = 36, crop_size: int = 64, logit_channels: int = 3, channels: int = 24,
                  widths: tuple[int, ...] = PAPER_WIDTHS, correlation: str = "fft", window: int = 7,
-                 rot_window: int = 1, mlp_width: int = 32, separate: bool = True):
+                 rot_window: int = 1, mlp_width: int = 32, separate: bool = True, values: str = "summed"):
         if logit_channels > channels or channels % 3:
             raise ValueError(f"TransportSE3: need channels divisible by 3 and >= logit_channels, got "
                              f"{channels} / {logit_channels}")
@@ -373,7 +384,10 @@ class TransportSE3(Transport):
         self.rot_window = rot_window
         s = channels // 3
         self.slices = {dof: slice(i * s, (i + 1) * s) for i, dof in enumerate(SE3_DOFS)}
-        self.mlps = nn.ModuleDict({dof: RegressionMLP(mlp_width) for dof in SE3_DOFS})
+        if values not in ("summed", "per_channel"):
+            raise ValueError(f"TransportSE3: values must be 'summed' or 'per_channel', got {values!r}")
+        self.per_channel = values == "per_channel"
+        self.mlps = nn.ModuleDict({dof: RegressionMLP(mlp_width, s if self.per_channel else 1) for dof in SE3_DOFS})
 
     def logits(self, key: Tensor, kernel: Tensor, correlation: str | None = None) -> Tensor:
         lc = self.logit_channels
@@ -415,6 +429,6 @@ class TransportSE3(Transport):
             key, kernel = key.float(), kernel.float()
             for dof, sl in self.slices.items():
                 values = correlate_window(key[:, sl], kernel[:, :, sl], p1, own, self.window,
-                                          correlation or self.correlation)
+                                          correlation or self.correlation, self.per_channel)
                 out[dof] = self.mlps[dof](values)
         return out, valid
