@@ -43,7 +43,7 @@ def sim_only(task: str, seeds: list[int], heightmap_source: str, include_cameras
     return dt
 
 
-def render(rows, args, command) -> str:
+def render(rows, args, command, sims=None) -> str:
     lines = [f"Command: `{command}`", "",
              f"Machine: {platform.machine()}, {__import__('os').cpu_count()} CPUs, Python {platform.python_version()}; "
              f"heightmap source: {args.heightmap_source}; episodes per run: {args.episodes}. The writing overhead "
@@ -59,6 +59,10 @@ def render(rows, args, command) -> str:
         else:
             sim_rate, over = "-", "-"
         lines.append(f"| {task} | {k} | {stored} | {n} | {frames} | {rate:.0f} | {sim_rate} | {over} | {commit_s:.2f} | {bpf / 1e6:.3f} |")
+    if sims and any(b is not None for b, _ in sims.values()):
+        lines += ["", "Sim-only runs of the same seeds before and after the recordings (seconds; the overhead above "
+                  "is against their mean):", "", "| task | before s | after s |", "|---|---|---|"]
+        lines += [f"| {t} | {b:.1f} | {a:.1f} |" for t, (b, a) in sims.items() if b is not None]
     return "\n".join(lines) + "\n"
 
 
@@ -71,6 +75,9 @@ def main(argv=None) -> int:
     ap.add_argument("--skip-cameras", action="store_true", help="skip the --include-cameras size run")
     ap.add_argument("--in-process", action="store_true",
                     help="also record with 1 worker in-process (no pipelining), for comparison")
+    ap.add_argument("--sim-before", action="store_true",
+                    help="also simulate the seeds without writing before the recordings, and compare against the "
+                         "mean of the before and after rates (the overhead is then less sensitive to drift)")
     ap.add_argument("--out", type=Path, default=None, help="markdown file, rewritten after every task")
     args = ap.parse_args(argv)
     command = "HF_HUB_OFFLINE=1 python benchmarks/record_speed.py " + " ".join(argv if argv is not None else sys.argv[1:])
@@ -80,6 +87,7 @@ def main(argv=None) -> int:
     import lerobot.datasets.lerobot_dataset  # noqa: F401
 
     rows = []
+    sims: dict = {}
     tmp = Path(tempfile.mkdtemp(prefix="record_speed_"))
     try:
         runs = [(k, None) for k in args.workers]
@@ -87,6 +95,10 @@ def main(argv=None) -> int:
             runs.insert(0, (1, False))
         for task in args.tasks:
             sim = float("nan")
+            sim_before = None
+            if args.sim_before:
+                sim_before = sim_only(task, [seed_for("train", i) for i in range(args.episodes)], args.heightmap_source,
+                                      False)
             for k, pipeline in runs:
                 root = tmp / f"{task}-k{k}-{pipeline}"
                 t0 = time.perf_counter()
@@ -96,7 +108,12 @@ def main(argv=None) -> int:
                 seeds = [seed_for("train", i) for i in range(res.tried)]
                 frames = res.episodes and __import__("json").loads((root / "meta/info.json").read_text())["total_frames"]
                 if k == 1 and sim != sim:
-                    sim = sim_only(task, seeds, args.heightmap_source, False)
+                    # simulate the same seeds without writing, before (--sim-before) and after the
+                    # recording: on a shared machine the rate drifts between runs (the before run takes the
+                    # first --episodes seeds: the same ones when the oracle fails none)
+                    after = sim_only(task, seeds, args.heightmap_source, False)
+                    sim = after if sim_before is None else (sim_before + after) / 2
+                    sims[task] = (sim_before, after)
                 label = "1 (in-process)" if pipeline is False else str(k)
                 rows.append((task, label, res.episodes, frames, wall, res.commit_s, sim if k == 1 else float("nan"),
                              dir_bytes(root) / frames, "maps"))
@@ -107,13 +124,13 @@ def main(argv=None) -> int:
                 frames = __import__("json").loads((root / "meta/info.json").read_text())["total_frames"]
                 rows.append((task, 1, res.episodes, frames, res.elapsed_s, res.commit_s, float("nan"),
                              dir_bytes(root) / frames, "maps + 3 raw RGB-D cameras"))
-            table = render(rows, args, command)
+            table = render(rows, args, command, sims)
             if args.out:
                 args.out.parent.mkdir(parents=True, exist_ok=True)
                 args.out.write_text(table)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    print(render(rows, args, command))
+    print(render(rows, args, command, sims))
     return 0
 
 

@@ -131,12 +131,12 @@ def _run_dir(args, task: str, n: int) -> Path:
     """``workdir/task/n<demos>``; an SE(3) run with non-default head settings gets its own
     ``n<demos>[_shared][_tilt-yaw]`` so the variants can sit side by side."""
     suffix = ("_shared" if _networks(task, args) == "shared" else "") + (
-        "_tilt-yaw" if _tilt_frame(task, args) == "yaw" else "")
+        "_tilt-yaw" if _tilt_frame(task, args) == "yaw" else "") + (f"_{args.tag}" if args.tag else "")
     return args.workdir / task / f"n{n}{suffix}"
 
 
 def _row_key(r: dict) -> tuple:
-    return r["task"], r["demos"], r.get("steps"), r.get("tilt_frame"), r.get("networks")
+    return r["task"], r["demos"], r.get("steps"), r.get("tilt_frame"), r.get("networks"), r.get("tag")
 
 
 def _same_run(cfg: dict, task: str, n: int, args) -> bool:
@@ -164,6 +164,11 @@ def train(task: str, n: int, demo_root: Path, run_dir: Path, args, save_every: i
     spent = json.loads(timing.read_text()) if timing.is_file() else {"seconds": None, "steps": 0}
     done = _checkpoints(train_dir)
     if args.steps in done:
+        cfg_path = train_dir / "checkpoints" / f"{args.steps:06d}" / "pretrained_model" / "train_config.json"
+        if not _same_run(json.loads(cfg_path.read_text()), task, n, args):
+            raise SystemExit(f"sample_efficiency: {run_dir} holds a finished run with other settings "
+                             f"(lr, batch, width, demos or SE(3) head; see {cfg_path}); give this run its own "
+                             "--tag or --workdir")
         return spent["seconds"]
     log = run_dir / "train.log"
     last = max((s for s in done if s < args.steps), default=None)
@@ -228,6 +233,8 @@ def write_table(results: list[dict], args, argv, eval_steps) -> None:
             variant.append("shared networks")
         if r.get("tilt_frame") == "yaw":
             variant.append("Euler tilt labels")
+        if r.get("tag"):
+            variant.append(r["tag"])
         task = r["task"] + (f" ({', '.join(variant)})" if variant else "")
         lines.append(f"| {task} | {r['demos']} | {r.get('steps', '-')} | {100 * r['test']:.1f} | {ref} | {r['best_step']} | {vals} | {train_s} | {commands.index((r['command'], r['settings'])) + 1} |")
     se3 = [r for r in results if "mae" in r]
@@ -240,12 +247,12 @@ def write_table(results: list[dict], args, argv, eval_steps) -> None:
             "tilt frame the model was trained with); tilt is the angle between the predicted and the oracle's "
             "swing (the rotation away from upright), free of yaw errors:",
             "",
-            "| task | networks | tilt frame | demos | steps | z mm | roll deg | pitch deg | yaw deg | tilt deg |",
-            "|---|---|---|---|---|---|---|---|---|---|",
+            "| task | networks | tilt frame | lr | demos | steps | z mm | roll deg | pitch deg | yaw deg | tilt deg |",
+            "|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         for r in se3:
             m = r["mae"]
-            lines.append(f"| {r['task']} | {r.get('networks', 'shared')} | {r.get('tilt_frame', 'yaw')} | {r['demos']} | {r.get('steps', '-')} | {m['z']} "
+            lines.append(f"| {r['task']} | {r.get('networks', 'shared')} | {r.get('tilt_frame', 'yaw')} | {r.get('lr', '-')} | {r['demos']} | {r.get('steps', '-')} | {m['z']} "
                          f"| {m['roll']} | {m['pitch']} | {m['yaw']} | {m.get('tilt', '-')} |")
     args.out.write_text("\n".join(lines) + "\n")
     print("\n".join(lines), flush=True)
@@ -272,6 +279,8 @@ def main(argv=None) -> None:
     ap.add_argument("--se3-shared-networks", action="store_true",
                     help="SE(3) tasks: one key/query pair for the place logits and the regression "
                          "(se3_separate_networks=false) instead of the paper's separate ones")
+    ap.add_argument("--tag", default="", help="name suffix for this variant's run directories and table rows "
+                    "(e.g. lr1e-4), so it sits beside the runs of other settings")
     ap.add_argument("--workdir", type=Path, default=Path("outputs/sample_efficiency"))
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/sample_efficiency.md"))
     ap.add_argument("--paper", action="store_true",
@@ -307,8 +316,10 @@ def main(argv=None) -> None:
             best = max(val, key=lambda s: (val[s], -s))
             ckpt = train_dir / "checkpoints" / f"{best:06d}" / "pretrained_model"
             test = evaluate(ckpt, task, args, 1000, args.test_episodes, run_dir / "test")
-            row = {"task": task, "demos": n, "steps": args.steps, "val": val, "best_step": best, "test": test,
-                   "train_s": train_s, "checkpoint": str(ckpt)}
+            row = {"task": task, "demos": n, "steps": args.steps, "lr": args.lr, "val": val, "best_step": best,
+                   "test": test, "train_s": train_s, "checkpoint": str(ckpt)}
+            if args.tag:
+                row["tag"] = args.tag
             if _place_head(task) == "se3":
                 row["tilt_frame"], row["networks"] = _tilt_frame(task, args), _networks(task, args)
                 row["mae"] = pose_errors(ckpt, task, args, 1000, args.test_episodes)

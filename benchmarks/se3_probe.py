@@ -140,7 +140,10 @@ def main(argv=None) -> int:
             n = vf.flatten(1).sum(1).clamp_min(1.0)
             for d in SE3_DOFS:
                 outs[d].append((preds[d] * vf).flatten(1).sum(1) / n)
-                vals[d].append((captured[d] * vf).flatten(1).sum(1) / n)
+                v = captured[d]  # (B, m, w, w) or, with se3_values="per_channel", (B, m, w, w, C)
+                if v.ndim == vf.ndim:
+                    v = v.unsqueeze(-1)
+                vals[d].append((v * vf.unsqueeze(-1)).flatten(1, 3).sum(1) / n.unsqueeze(-1))  # (B, C)
         return t, {d: torch.cat(v).double() for d, v in outs.items()}, {d: torch.cat(v).double() for d, v in vals.items()}
 
     def errors(data, t, pred):
@@ -160,13 +163,14 @@ def main(argv=None) -> int:
         res["head_test"] = errors(te, t_te, out_te)
         lin, mean = {}, {}
         for d in SE3_DOFS:
-            x, y = val_tr[d].numpy(), t_tr[d].double().numpy()
-            a = np.stack([x, np.ones_like(x)], 1)
-            coef = np.linalg.lstsq(a, y, rcond=None)[0]
-            lin[d] = torch.from_numpy(coef[0] * val_te[d].numpy() + coef[1])
+            x, y = val_tr[d].numpy(), t_tr[d].double().numpy()  # (N, C) values, (N,) labels
+            coef = np.linalg.lstsq(np.c_[x, np.ones(len(x))], y, rcond=None)[0]
+            fit_te = np.c_[val_te[d].numpy(), np.ones(len(val_te[d]))] @ coef
+            lin[d] = torch.from_numpy(fit_te)
             mean[d] = torch.full_like(t_te[d].double(), float(y.mean()))
-            r = np.corrcoef(val_te[d].numpy(), t_te[d].double().numpy())[0, 1] if val_te[d].std() > 0 else float("nan")
-            res[f"r_{d}"] = float(r)
+            yt = t_te[d].double().numpy()
+            # r: of the linear readout with the label on held-out frames (one value: of the value itself, up to sign)
+            res[f"r_{d}"] = float(np.corrcoef(fit_te, yt)[0, 1]) if fit_te.std() > 0 else float("nan")
         res["linear_test"] = errors(te, t_te, lin)
         res["mean_test"] = errors(te, t_te, mean)
         return res
@@ -208,7 +212,7 @@ def main(argv=None) -> int:
                   "(train-frame errors in brackets): z [mm], Euler roll / pitch [deg], yaw-free tilt [deg]. "
                   "'linear' = a least-squares line on the window-averaged correlation values (the features "
                   "without the MLP), 'mean' = the training mean (what a head that learnt nothing reaches); "
-                  "r = held-out correlation of the values with the label.", ""]
+                  "r = held-out correlation of the linear readout with the label.", ""]
     lines += [f"## {label}", "", f"Command: `{command}`", "",
               f"Machine: {platform.machine()}, {os.cpu_count()} CPUs, torch threads {torch.get_num_threads()}; "
               f"{n_train} training frames (episodes 0-{args.train - 1}), {te[0].shape[0]} held-out frames; batch "
