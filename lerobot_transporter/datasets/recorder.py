@@ -302,15 +302,14 @@ def record(
             return 2 * workers
         per = LOOKAHEAD_PER_WORKER
         if result.tried and result.sim_s > 0 and writer.last_commit_s > 0:
-            per_episode = result.sim_s / result.tried / workers
-            per = max(per, math.ceil(1.5 * writer.last_commit_s / per_episode / workers) + 1)
+            # a worker simulates 1.5 x the last commit's duration in this many episodes
+            per = max(per, math.ceil(1.5 * writer.last_commit_s / (result.sim_s / result.tried)) + 1)
         return min(per, MAX_LOOKAHEAD_PER_WORKER) * workers
 
     def refill() -> None:
         while len(window) < lookahead() and submit():
             pass
 
-    commit_budget = COMMIT_OVERHEAD
     last_commit = time.perf_counter()
     committed_once = False
     kept_pending = 0
@@ -361,7 +360,7 @@ def record(
             else:
                 due = kept_pending > 0 and (
                     not committed_once
-                    or since * commit_budget >= writer.last_commit_s
+                    or since * COMMIT_OVERHEAD >= writer.last_commit_s
                     or since >= MAX_COMMIT_INTERVAL_S
                     or writer.pending_bytes >= MAX_PENDING_BYTES
                 )

@@ -415,10 +415,9 @@ class DemoWriter:
                 f"an episode needs at least {MIN_FRAMES} frames (one action and the final observation), "
                 f"got {len(frames)}"
             )
+        nbytes = sum(v.nbytes for f in frames for v in f.values() if isinstance(v, np.ndarray))
         self._pending.append((frames, meta))
-        self.pending_bytes += sum(
-            v.nbytes for f in frames for v in f.values() if isinstance(v, np.ndarray)
-        )
+        self.pending_bytes += nbytes
         done = False
         try:
             if self._broken or self._written != len(self._pending) - 1:
@@ -426,14 +425,13 @@ class DemoWriter:
             self._write_into_session(frames)
             done = True
         except Exception:
-            # a frame LeRobot refuses: drop the episode, and the session it may have half-entered
+            # a frame LeRobot refuses: drop the episode (the session it half-entered is rebuilt)
             self._pending.pop()
-            self.pending_bytes -= sum(v.nbytes for f in frames for v in f.values() if isinstance(v, np.ndarray))
-            self._broken = True
+            self.pending_bytes -= nbytes
             raise
         finally:
             if not done:
-                self._broken = True  # KeyboardInterrupt: the episode stays pending, the session is rebuilt
+                self._broken = True  # also on KeyboardInterrupt, which keeps the episode pending
 
     def _open_session(self):
         """A LeRobot session resumed on a scratch copy of the committed dataset (step 1 of the
