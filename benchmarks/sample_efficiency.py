@@ -127,16 +127,23 @@ def _networks(task: str, args) -> str | None:
     return "shared" if args.se3_shared_networks else "separate"
 
 
+def _values(task: str, args) -> str | None:
+    """The SE(3) head's ``se3_values`` ("summed", the paper's, or "per_channel"; None for SE(2))."""
+    return args.se3_values if _place_head(task) == "se3" else None
+
+
 def _run_dir(args, task: str, n: int) -> Path:
     """``workdir/task/n<demos>``; an SE(3) run with non-default head settings gets its own
-    ``n<demos>[_shared][_tilt-yaw]`` so the variants can sit side by side."""
+    ``n<demos>[_shared][_tilt-yaw][_per-channel]`` so the variants can sit side by side."""
     suffix = ("_shared" if _networks(task, args) == "shared" else "") + (
-        "_tilt-yaw" if _tilt_frame(task, args) == "yaw" else "") + (f"_{args.tag}" if args.tag else "")
+        "_tilt-yaw" if _tilt_frame(task, args) == "yaw" else "") + (
+        "_per-channel" if _values(task, args) == "per_channel" else "") + (f"_{args.tag}" if args.tag else "")
     return args.workdir / task / f"n{n}{suffix}"
 
 
 def _row_key(r: dict) -> tuple:
-    return r["task"], r["demos"], r.get("steps"), r.get("tilt_frame"), r.get("networks"), r.get("tag")
+    return (r["task"], r["demos"], r.get("steps"), r.get("tilt_frame"), r.get("networks"), r.get("values"),
+            r.get("tag"))
 
 
 def _same_run(cfg: dict, task: str, n: int, args) -> bool:
@@ -146,7 +153,8 @@ def _same_run(cfg: dict, task: str, n: int, args) -> bool:
     # SE(3) runs made before these options existed used the Euler labels and one shared network
     same_frame = _place_head(task) != "se3" or (
         pol.get("se3_tilt_frame", "yaw") == args.se3_tilt_frame
-        and pol.get("se3_separate_networks", False) == (_networks(task, args) == "separate"))
+        and pol.get("se3_separate_networks", False) == (_networks(task, args) == "separate")
+        and pol.get("se3_values", "summed") == args.se3_values)
     return (cfg.get("batch_size") == args.batch_size and pol.get("lr") == args.lr
             and pol.get("width_divisor") == args.width_divisor and cfg.get("dataset", {}).get("episodes") == list(range(n))
             and pol.get("place_head") == _place_head(task) and same_frame)
@@ -184,7 +192,8 @@ def train(task: str, n: int, demo_root: Path, run_dir: Path, args, save_every: i
         subprocess.run(["rm", "-rf", str(train_dir)], check=True)
         episodes = json.dumps(list(range(n)))
         se3_flags = ([f"--policy.se3_tilt_frame={_tilt_frame(task, args)}",
-                      f"--policy.se3_separate_networks={str(_networks(task, args) == 'separate').lower()}"]
+                      f"--policy.se3_separate_networks={str(_networks(task, args) == 'separate').lower()}",
+                      f"--policy.se3_values={_values(task, args)}"]
                      if _place_head(task) == "se3" else [])
         run([str(BIN / "lerobot-train"), "--policy.type=transporter", f"--policy.place_head={_place_head(task)}",
              *se3_flags, f"--policy.width_divisor={args.width_divisor}",
@@ -233,6 +242,8 @@ def write_table(results: list[dict], args, argv, eval_steps) -> None:
             variant.append("shared networks")
         if r.get("tilt_frame") == "yaw":
             variant.append("Euler tilt labels")
+        if r.get("values") == "per_channel":
+            variant.append("per-channel values")
         if r.get("tag"):
             variant.append(r["tag"])
         task = r["task"] + (f" ({', '.join(variant)})" if variant else "")
@@ -247,12 +258,12 @@ def write_table(results: list[dict], args, argv, eval_steps) -> None:
             "tilt frame the model was trained with); tilt is the angle between the predicted and the oracle's "
             "swing (the rotation away from upright), free of yaw errors:",
             "",
-            "| task | networks | tilt frame | lr | demos | steps | z mm | roll deg | pitch deg | yaw deg | tilt deg |",
-            "|---|---|---|---|---|---|---|---|---|---|---|",
+            "| task | networks | tilt frame | values | lr | demos | steps | z mm | roll deg | pitch deg | yaw deg | tilt deg |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         for r in se3:
             m = r["mae"]
-            lines.append(f"| {r['task']} | {r.get('networks', 'shared')} | {r.get('tilt_frame', 'yaw')} | {r.get('lr', '-')} | {r['demos']} | {r.get('steps', '-')} | {m['z']} "
+            lines.append(f"| {r['task']} | {r.get('networks', 'shared')} | {r.get('tilt_frame', 'yaw')} | {r.get('values', 'summed')} | {r.get('lr', '-')} | {r['demos']} | {r.get('steps', '-')} | {m['z']} "
                          f"| {m['roll']} | {m['pitch']} | {m['yaw']} | {m.get('tilt', '-')} |")
     args.out.write_text("\n".join(lines) + "\n")
     print("\n".join(lines), flush=True)
@@ -279,6 +290,9 @@ def main(argv=None) -> None:
     ap.add_argument("--se3-shared-networks", action="store_true",
                     help="SE(3) tasks: one key/query pair for the place logits and the regression "
                          "(se3_separate_networks=false) instead of the paper's separate ones")
+    ap.add_argument("--se3-values", default="summed", choices=["summed", "per_channel"],
+                    help="SE(3) head: how a window's correlations reach the MLPs (policy se3_values; "
+                         "summed is the paper's evaluated model)")
     ap.add_argument("--tag", default="", help="name suffix for this variant's run directories and table rows "
                     "(e.g. lr1e-4), so it sits beside the runs of other settings")
     ap.add_argument("--workdir", type=Path, default=Path("outputs/sample_efficiency"))
@@ -322,6 +336,7 @@ def main(argv=None) -> None:
                 row["tag"] = args.tag
             if _place_head(task) == "se3":
                 row["tilt_frame"], row["networks"] = _tilt_frame(task, args), _networks(task, args)
+                row["values"] = _values(task, args)
                 row["mae"] = pose_errors(ckpt, task, args, 1000, args.test_episodes)
             results.append(row)
             print(json.dumps(row), flush=True)
