@@ -5,6 +5,7 @@ recorded block-insertion-sixdof dataset. Tiny configs (12.5 mm pixels, narrow FC
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import subprocess
@@ -289,6 +290,35 @@ def test_se3_values_is_checked():
         tiny_config(se3_values="concat")
 
 
+@pytest.mark.parametrize("separate", [True, False])
+def test_se3_lr_gives_the_regression_its_own_adam_group(separate):
+    """se3_lr: the regression's own parameters (MLPs, and the rpz FCNs when separate) train at
+    se3_lr in their own Adam group, everything else at lr, each parameter in exactly one group;
+    unset, the optimizer gets all parameters at lr."""
+    with pytest.raises(ValueError, match="se3_lr"):
+        tiny_config(se3_lr=0.0)
+    torch.manual_seed(0)
+    plain = TransporterPolicy(tiny_config(se3_separate_networks=separate))
+    assert [id(p) for p in plain.get_optim_params()] == [id(p) for p in plain.parameters()]
+    cfg = tiny_config(se3_separate_networks=separate, lr=3e-4, se3_lr=1e-4)
+    policy = TransporterPolicy(cfg).train()
+    groups = policy.get_optim_params()
+    t = policy.transport
+    own = list(t.mlps.parameters()) + (list(t.rpz_key.parameters()) + list(t.rpz_query.parameters()) if separate else [])
+    assert {id(p) for p in groups[1]["params"]} == {id(p) for p in own} and groups[1]["lr"] == 1e-4
+    everything = [id(p) for g in groups for p in g["params"]]
+    assert sorted(everything) == sorted(id(p) for p in policy.parameters())  # each once
+    assert not separate or {id(p) for p in t.key.parameters()} <= {id(p) for p in groups[0]["params"]}
+    optimizer = cfg.get_optimizer_preset().build(groups)  # what lerobot-train does
+    assert [g["lr"] for g in optimizer.param_groups] == [3e-4, 1e-4]
+    before = [p.detach().clone() for p in (t.mlps["z"].parameters().__next__(), policy.attention.parameters().__next__())]
+    loss, _ = policy(random_batch(cfg, 2))
+    loss.backward()
+    optimizer.step()
+    after = (t.mlps["z"].parameters().__next__(), policy.attention.parameters().__next__())
+    assert all(not torch.equal(b, a) for b, a in zip(before, after))
+
+
 @pytest.mark.parametrize("separate,values", [(True, "summed"), (False, "summed"), (True, "per_channel")])
 def test_head_shapes_and_gradient_flow(separate, values):
     cfg = tiny_config(se3_separate_networks=separate, se3_values=values)
@@ -492,6 +522,7 @@ def sixdof_checkpoint(tmp_path_factory):
     _run([sys.executable, "-m", "lerobot.scripts.lerobot_train",
           "--dataset.repo_id=local/ravens_block-insertion-sixdof", f"--dataset.root={data}", "--policy.type=transporter", "--policy.place_head=se3",
           "--policy.width_divisor=16", "--policy.n_rotations=12", "--policy.device=cpu", "--num_workers=0",
+          "--policy.lr=3e-4", "--policy.se3_lr=1e-4",
           "--steps=2", "--batch_size=2", "--env_eval_freq=0", "--save_freq=2", "--log_freq=1",
           "--wandb.enable=false", f"--output_dir={out}"], tmp, 600)
     return out / "checkpoints" / "last" / "pretrained_model"
@@ -502,6 +533,9 @@ def test_lerobot_train_sixdof(sixdof_checkpoint):
         assert (sixdof_checkpoint / name).exists(), name
     policy = TransporterPolicy.from_pretrained(sixdof_checkpoint)
     assert policy.config.place_head == "se3" and policy.config.image_shape == (320, 160)
+    # --policy.se3_lr: the saved optimizer state holds the regression's own group at its lr
+    groups = json.loads((sixdof_checkpoint.parent / "training_state" / "optimizer_param_groups.json").read_text())
+    assert [g["lr"] for g in groups] == [3e-4, 1e-4] and policy.config.se3_lr == 1e-4
     H, W = policy.config.image_shape
     batch = {"observation.images.color": torch.rand(1, 3, H, W), "observation.heightmap": torch.rand(1, H, W) * 30}
     a = policy.select_action(batch)

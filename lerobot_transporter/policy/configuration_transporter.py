@@ -95,6 +95,10 @@ class TransporterConfig(PreTrainedConfig):
             cross-entropy [-] (10 in the original code).
         se3_huber_delta: Huber threshold, in the label's unit (m for z, rad for roll/pitch) [-]
             (1.0, the Keras default).
+        se3_lr: Adam learning rate of the parameters only the regression uses (the per-DoF
+            MLPs and, with se3_separate_networks, its key / query FCNs) [-]; None (default):
+            ``lr``. The regression learns tilt at 1e-4 while the SE(2) transport learns faster
+            at 3e-4 on short schedules (README, sample efficiency), so e.g. lr=3e-4, se3_lr=1e-4.
 
     Training
         augment: random SE(2) augmentation of image and labels inside ``forward`` (Ravens
@@ -133,6 +137,7 @@ class TransporterConfig(PreTrainedConfig):
     se3_values: str = "summed"
     se3_loss_weight: float = 10.0
     se3_huber_delta: float = 1.0
+    se3_lr: float | None = None
 
     # training
     augment: bool = True
@@ -173,6 +178,8 @@ class TransporterConfig(PreTrainedConfig):
                              f"({self.transport_channels}), got {self.se3_channels}")
         if self.se3_values not in ("summed", "per_channel"):
             raise ValueError(f"se3_values: expected 'summed' or 'per_channel', got {self.se3_values!r}")
+        if self.se3_lr is not None and not self.se3_lr > 0:
+            raise ValueError(f"se3_lr: expected a positive learning rate or None, got {self.se3_lr}")
         if self.se3_window < 1 or self.se3_window % 2 == 0:
             raise ValueError(f"se3_window: expected a positive odd number of px, got {self.se3_window}")
         if self.se3_rotation_window < 0 or 2 * self.se3_rotation_window + 1 > self.n_rotations:

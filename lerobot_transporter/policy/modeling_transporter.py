@@ -51,7 +51,16 @@ class TransporterPolicy(PreTrainedPolicy):
     # ---- LeRobot contract --------------------------------------------------------------
 
     def get_optim_params(self):
-        return self.parameters()
+        """All parameters at ``lr``; with ``place_head="se3"`` and ``se3_lr`` set, two Adam
+        parameter groups: the regression's own parameters (``TransportSE3.regression_parameters``)
+        at ``se3_lr`` and everything else at ``lr``."""
+        cfg = self.config
+        if cfg.place_head != "se3" or cfg.se3_lr is None:
+            return self.parameters()
+        regression = self.transport.regression_parameters()
+        own = {id(p) for p in regression}
+        return [{"params": [p for p in self.parameters() if id(p) not in own]},
+                {"params": regression, "lr": cfg.se3_lr}]
 
     def reset(self) -> None:
         """Nothing to reset: the policy is stateless (one action per observation)."""

@@ -389,6 +389,12 @@ class TransportSE3(Transport):
         self.per_channel = values == "per_channel"
         self.mlps = nn.ModuleDict({dof: RegressionMLP(mlp_width, s if self.per_channel else 1) for dof in SE3_DOFS})
 
+    def regression_parameters(self) -> list[nn.Parameter]:
+        """The parameters only the regression uses: the per-DoF MLPs and, with ``separate``, the
+        ``rpz_key`` / ``rpz_query`` FCNs (with one shared pair those serve the logits too)."""
+        modules = [self.mlps] + ([self.rpz_key, self.rpz_query] if self.separate else [])
+        return [p for m in modules for p in m.parameters()]
+
     def logits(self, key: Tensor, kernel: Tensor, correlation: str | None = None) -> Tensor:
         lc = self.logit_channels
         return CORRELATIONS[correlation or self.correlation](key[:, :lc], kernel[:, :, :lc])
