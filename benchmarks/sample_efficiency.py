@@ -132,18 +132,24 @@ def _values(task: str, args) -> str | None:
     return args.se3_values if _place_head(task) == "se3" else None
 
 
+def _se3_lr(task: str, args) -> float | None:
+    """The SE(3) regression's own learning rate (policy se3_lr; None: the same as --lr)."""
+    return args.se3_lr if _place_head(task) == "se3" else None
+
+
 def _run_dir(args, task: str, n: int) -> Path:
     """``workdir/task/n<demos>``; an SE(3) run with non-default head settings gets its own
     ``n<demos>[_shared][_tilt-yaw][_per-channel]`` so the variants can sit side by side."""
     suffix = ("_shared" if _networks(task, args) == "shared" else "") + (
         "_tilt-yaw" if _tilt_frame(task, args) == "yaw" else "") + (
-        "_per-channel" if _values(task, args) == "per_channel" else "") + (f"_{args.tag}" if args.tag else "")
+        "_per-channel" if _values(task, args) == "per_channel" else "") + (
+        f"_se3lr{args.se3_lr:g}" if _se3_lr(task, args) is not None else "") + (f"_{args.tag}" if args.tag else "")
     return args.workdir / task / f"n{n}{suffix}"
 
 
 def _row_key(r: dict) -> tuple:
     return (r["task"], r["demos"], r.get("steps"), r.get("tilt_frame"), r.get("networks"), r.get("values"),
-            r.get("tag"))
+            r.get("se3_lr"), r.get("tag"))
 
 
 def _same_run(cfg: dict, task: str, n: int, args) -> bool:
@@ -154,7 +160,7 @@ def _same_run(cfg: dict, task: str, n: int, args) -> bool:
     same_frame = _place_head(task) != "se3" or (
         pol.get("se3_tilt_frame", "yaw") == args.se3_tilt_frame
         and pol.get("se3_separate_networks", False) == (_networks(task, args) == "separate")
-        and pol.get("se3_values", "summed") == args.se3_values)
+        and pol.get("se3_values", "summed") == args.se3_values and pol.get("se3_lr") == args.se3_lr)
     return (cfg.get("batch_size") == args.batch_size and pol.get("lr") == args.lr
             and pol.get("width_divisor") == args.width_divisor and cfg.get("dataset", {}).get("episodes") == list(range(n))
             and pol.get("place_head") == _place_head(task) and same_frame)
@@ -193,7 +199,8 @@ def train(task: str, n: int, demo_root: Path, run_dir: Path, args, save_every: i
         episodes = json.dumps(list(range(n)))
         se3_flags = ([f"--policy.se3_tilt_frame={_tilt_frame(task, args)}",
                       f"--policy.se3_separate_networks={str(_networks(task, args) == 'separate').lower()}",
-                      f"--policy.se3_values={_values(task, args)}"]
+                      f"--policy.se3_values={_values(task, args)}",
+                      *([f"--policy.se3_lr={args.se3_lr}"] if args.se3_lr is not None else [])]
                      if _place_head(task) == "se3" else [])
         run([str(BIN / "lerobot-train"), "--policy.type=transporter", f"--policy.place_head={_place_head(task)}",
              *se3_flags, f"--policy.width_divisor={args.width_divisor}",
@@ -216,7 +223,8 @@ def write_table(results: list[dict], args, argv, eval_steps) -> None:
     mine = {_row_key(r) for r in results}
     results = [r for r in on_disk if _row_key(r) not in mine] + results
     settings = (f"{args.steps} steps, batch {args.batch_size}, width divisor {args.width_divisor}, lr {args.lr}, "
-                f"{args.heightmap_source} heightmaps, checkpoints {eval_steps} validated on {args.val_episodes} "
+                + (f"SE(3) regression lr {args.se3_lr}, " if args.se3_lr is not None else "")
+                + f"{args.heightmap_source} heightmaps, checkpoints {eval_steps} validated on {args.val_episodes} "
                 f"episodes (seeds {args.val_seed}+), best tested on {args.test_episodes} episodes (seeds 1000+), "
                 f"device {args.device}")
     command = "python benchmarks/sample_efficiency.py " + " ".join(argv if argv is not None else sys.argv[1:])
@@ -244,6 +252,8 @@ def write_table(results: list[dict], args, argv, eval_steps) -> None:
             variant.append("Euler tilt labels")
         if r.get("values") == "per_channel":
             variant.append("per-channel values")
+        if r.get("se3_lr") is not None:
+            variant.append(f"lr {r['lr']:g}, regression lr {r['se3_lr']:g}")
         if r.get("tag"):
             variant.append(r["tag"])
         task = r["task"] + (f" ({', '.join(variant)})" if variant else "")
@@ -263,7 +273,7 @@ def write_table(results: list[dict], args, argv, eval_steps) -> None:
         ]
         for r in se3:
             m = r["mae"]
-            lines.append(f"| {r['task']} | {r.get('networks', 'shared')} | {r.get('tilt_frame', 'yaw')} | {r.get('values', 'summed')} | {r.get('lr', '-')} | {r['demos']} | {r.get('steps', '-')} | {m['z']} "
+            lines.append(f"| {r['task']} | {r.get('networks', 'shared')} | {r.get('tilt_frame', 'yaw')} | {r.get('values', 'summed')} | {r.get('lr', '-')}{f" (regression {r['se3_lr']:g})" if r.get('se3_lr') is not None else ""} | {r['demos']} | {r.get('steps', '-')} | {m['z']} "
                          f"| {m['roll']} | {m['pitch']} | {m['yaw']} | {m.get('tilt', '-')} |")
     args.out.write_text("\n".join(lines) + "\n")
     print("\n".join(lines), flush=True)
@@ -293,6 +303,9 @@ def main(argv=None) -> None:
     ap.add_argument("--se3-values", default="summed", choices=["summed", "per_channel"],
                     help="SE(3) head: how a window's correlations reach the MLPs (policy se3_values; "
                          "summed is the paper's evaluated model)")
+    ap.add_argument("--se3-lr", type=float, default=None,
+                    help="SE(3) head: learning rate of the regression's own parameters (policy se3_lr; "
+                         "default: --lr)")
     ap.add_argument("--tag", default="", help="name suffix for this variant's run directories and table rows "
                     "(e.g. lr1e-4), so it sits beside the runs of other settings")
     ap.add_argument("--workdir", type=Path, default=Path("outputs/sample_efficiency"))
@@ -337,6 +350,8 @@ def main(argv=None) -> None:
             if _place_head(task) == "se3":
                 row["tilt_frame"], row["networks"] = _tilt_frame(task, args), _networks(task, args)
                 row["values"] = _values(task, args)
+                if args.se3_lr is not None:
+                    row["se3_lr"] = args.se3_lr
                 row["mae"] = pose_errors(ckpt, task, args, 1000, args.test_episodes)
             results.append(row)
             print(json.dumps(row), flush=True)
