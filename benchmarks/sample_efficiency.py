@@ -279,7 +279,7 @@ def write_table(results: list[dict], args, argv, eval_steps) -> None:
     print("\n".join(lines), flush=True)
 
 
-def main(argv=None) -> None:
+def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--tasks", nargs="*", default=["block-insertion", "place-red-in-green", "align-box-corner"])
     ap.add_argument("--demos", nargs="*", type=int, default=[1, 10])
@@ -313,6 +313,11 @@ def main(argv=None) -> None:
     ap.add_argument("--paper", action="store_true",
                     help="the paper's protocol: 10 tasks x {1,10,100,1000} demos, 40k steps, checkpoints "
                          "1k/2k/5k/10k/20k/40k, full-size networks, camera heightmaps")  # fmt: skip
+    return ap
+
+
+def main(argv=None) -> None:
+    ap = build_parser()
     args = ap.parse_args(argv)
     if args.paper:
         args.tasks, args.demos, args.steps = PAPER_TASKS, list(DEMO_COUNTS), 40000

@@ -1,0 +1,88 @@
+"""benchmarks/sample_efficiency.py bookkeeping: each head variant gets its own run directory and
+table row, a finished run is only reused with the settings it was trained with, and rows from
+earlier invocations survive a rerun (no training here: the run directories are made by hand)."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def se():
+    spec = importlib.util.spec_from_file_location("sample_efficiency", ROOT / "benchmarks" / "sample_efficiency.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _args(se, tmp_path, *extra):
+    return se.build_parser().parse_args(
+        ["--steps", "1500", "--eval-steps", "1000", "1500", "--batch-size", "2", "--lr", "3e-4", "--width-divisor", "8",
+         "--workdir", str(tmp_path / "work"), "--out", str(tmp_path / "results" / "se.md"), *extra])  # fmt: skip
+
+
+def _train_config(se, args, task, n):
+    """The train_config.json lerobot-train would save for this invocation's settings."""
+    pol = {"place_head": se._place_head(task), "lr": args.lr, "width_divisor": args.width_divisor}
+    if pol["place_head"] == "se3":
+        pol.update(se3_tilt_frame=args.se3_tilt_frame, se3_separate_networks=not args.se3_shared_networks,
+                   se3_values=args.se3_values, se3_lr=args.se3_lr)
+    return {"batch_size": args.batch_size, "dataset": {"episodes": list(range(n))}, "policy": pol}
+
+
+def test_head_variants_get_their_own_run_dirs(se, tmp_path):
+    six = "block-insertion-sixdof"
+    dirs = {
+        se._run_dir(_args(se, tmp_path, *flags), six, 100).name
+        for flags in ([], ["--se3-values", "per_channel"], ["--se3-lr", "1e-4"], ["--se3-shared-networks"],
+                      ["--se3-tilt-frame", "yaw"], ["--tag", "lr1e-4"])
+    }
+    assert dirs == {"n100", "n100_per-channel", "n100_se3lr0.0001", "n100_shared", "n100_tilt-yaw", "n100_lr1e-4"}
+    # SE(3) options do not rename (or retrain) an SE(2) task's run
+    assert se._run_dir(_args(se, tmp_path, "--se3-values", "per_channel", "--se3-lr", "1e-4"), "block-insertion", 10).name == "n10"
+
+
+def test_a_finished_run_is_reused_only_with_its_own_settings(se, tmp_path):
+    task, n = "block-insertion-sixdof", 100
+    made = _args(se, tmp_path, "--se3-lr", "1e-4", "--se3-values", "per_channel")
+    run_dir = se._run_dir(made, task, n)
+    ckpt = run_dir / "train" / "checkpoints" / "001500" / "pretrained_model"
+    ckpt.mkdir(parents=True)
+    (ckpt / "train_config.json").write_text(json.dumps(_train_config(se, made, task, n)))
+    (run_dir / "train_time.json").write_text(json.dumps({"seconds": 123.0, "steps": 1500}))
+    assert se.train(task, n, tmp_path / "demos", run_dir, made, 500) == 123.0  # reused, nothing run
+    for other in (["--se3-values", "per_channel"], ["--se3-lr", "3e-4", "--se3-values", "per_channel"],
+                  ["--se3-lr", "1e-4"]):
+        args = _args(se, tmp_path, *other)
+        assert not se._same_run(json.loads((ckpt / "train_config.json").read_text()), task, n, args)
+        with pytest.raises(SystemExit, match="--tag"):  # same dir forced: refused, not mis-scored
+            se.train(task, n, tmp_path / "demos", run_dir, args, 500)
+    # a run saved before se3_values / se3_lr existed counts as summed values at one lr
+    old = _train_config(se, _args(se, tmp_path), task, n)
+    del old["policy"]["se3_values"], old["policy"]["se3_lr"]
+    assert se._same_run(old, task, n, _args(se, tmp_path))
+    assert not se._same_run(old, task, n, _args(se, tmp_path, "--se3-values", "per_channel"))
+
+
+def test_rows_of_other_invocations_survive_a_rerun(se, tmp_path):
+    def row(demos, test, **kw):
+        return {"task": "block-insertion-sixdof", "demos": demos, "steps": 1500, "lr": 3e-4, "val": {"1000": test},
+                "best_step": 1000, "test": test, "train_s": 1.0, "tilt_frame": "world", "networks": "separate",
+                "values": "summed", "mae": {"z": 1.0, "roll": 2.0, "pitch": 3.0, "yaw": 4.0, "tilt": 5.0}, **kw}
+
+    args = _args(se, tmp_path)
+    se.write_table([row(100, 0.5), row(10, 0.4)], args, ["first"], [1000, 1500])
+    se.write_table([row(100, 0.7, values="per_channel", se3_lr=1e-4)], args, ["second"], [1000, 1500])
+    se.write_table([row(100, 0.6)], args, ["third"], [1000, 1500])  # replaces the first run's n100 row
+    rows = json.loads(args.out.with_suffix(".json").read_text())
+    assert sorted((r["demos"], r.get("values"), r["test"], r["command"].split()[-1]) for r in rows) == [
+        (10, "summed", 0.4, "first"), (100, "per_channel", 0.7, "second"), (100, "summed", 0.6, "third")]
+    table = args.out.read_text()
+    assert "block-insertion-sixdof (per-channel values, lr 0.0003, regression lr 0.0001) | 100 | 1500 | 70.0" in table
+    assert "| separate | world | per_channel | 0.0003 (regression 0.0001) | 100 | 1500 |" in table
