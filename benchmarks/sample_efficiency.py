@@ -59,19 +59,23 @@ def run(cmd: list[str], log: Path) -> None:
 
 
 def evaluate(ckpt: Path, task: str, args, seed: int, n: int, out: Path) -> float:
-    """lerobot-eval of ``ckpt``; an eval_info.json newer than the checkpoint is reused (resume)."""
-    info = out / "eval_info.json"
+    """lerobot-eval of ``ckpt`` into ``out``. A result already there is reused (resume) only if
+    ``out/evaluated.json`` says it is of this checkpoint, seeds and episode count and it is newer
+    than the checkpoint's weights: the test directory is shared by whichever checkpoint is best."""
+    info, stamp = out / "eval_info.json", out / "evaluated.json"
     weights = ckpt / "model.safetensors"
-    if info.is_file() and weights.is_file() and info.stat().st_mtime > weights.stat().st_mtime:
-        o = json.loads(info.read_text())["overall"]
-        if o.get("n_episodes") == n:
-            return float(o["avg_sum_reward"])
+    what = {"checkpoint": str(Path(ckpt).resolve()), "seed": seed, "n_episodes": n}
+    if (info.is_file() and stamp.is_file() and weights.is_file() and json.loads(stamp.read_text()) == what
+            and info.stat().st_mtime > weights.stat().st_mtime):
+        return float(json.loads(info.read_text())["overall"]["avg_sum_reward"])
+    stamp.unlink(missing_ok=True)
     cmd = [str(BIN / "lerobot-eval"), f"--policy.path={ckpt}", "--env.type=ravens", f"--env.task={task}",
            f"--env.heightmap_source={args.heightmap_source}", f"--eval.n_episodes={n}",
            f"--eval.batch_size={args.eval_batch_size}", f"--seed={seed}", f"--policy.device={args.device}",
            f"--output_dir={out}"]  # fmt: skip
     run(cmd, out.with_suffix(".log"))
-    return float(json.loads((out / "eval_info.json").read_text())["overall"]["avg_sum_reward"])
+    stamp.write_text(json.dumps(what) + "\n")
+    return float(json.loads(info.read_text())["overall"]["avg_sum_reward"])
 
 
 def pose_errors(ckpt: Path, task: str, args, seed: int, n: int) -> dict[str, float]:

@@ -86,3 +86,30 @@ def test_rows_of_other_invocations_survive_a_rerun(se, tmp_path):
     table = args.out.read_text()
     assert "block-insertion-sixdof (per-channel values, lr 0.0003, regression lr 0.0001) | 100 | 1500 | 70.0" in table
     assert "| separate | world | per_channel | 0.0003 (regression 0.0001) | 100 | 1500 |" in table
+
+
+def test_an_evaluation_is_reused_only_for_its_own_checkpoint(se, tmp_path, monkeypatch):
+    """The test directory is shared by whichever checkpoint validates best: a result of another
+    checkpoint (or other seeds) is re-evaluated, never reported for this one."""
+    calls = []
+
+    def fake_run(cmd, log):  # stands in for lerobot-eval: scores 0.1 x the checkpoint's step
+        calls.append(cmd)
+        ckpt = Path(next(c for c in cmd if c.startswith("--policy.path=")).split("=", 1)[1])
+        out = Path(next(c for c in cmd if c.startswith("--output_dir=")).split("=", 1)[1])
+        out.mkdir(parents=True, exist_ok=True)
+        score = int(ckpt.parent.name) / 10000
+        (out / "eval_info.json").write_text(json.dumps({"overall": {"avg_sum_reward": score, "n_episodes": 5}}))
+
+    monkeypatch.setattr(se, "run", fake_run)
+    args = _args(se, tmp_path)
+    ckpts = {}
+    for step in ("000500", "001000"):
+        ckpts[step] = tmp_path / "train" / "checkpoints" / step / "pretrained_model"
+        ckpts[step].mkdir(parents=True)
+        (ckpts[step] / "model.safetensors").write_bytes(b"w")
+    test = tmp_path / "test"
+    assert se.evaluate(ckpts["000500"], "block-insertion", args, 1000, 5, test) == 0.05 and len(calls) == 1
+    assert se.evaluate(ckpts["000500"], "block-insertion", args, 1000, 5, test) == 0.05 and len(calls) == 1  # reused
+    assert se.evaluate(ckpts["001000"], "block-insertion", args, 1000, 5, test) == 0.1 and len(calls) == 2
+    assert se.evaluate(ckpts["001000"], "block-insertion", args, 2000, 5, test) == 0.1 and len(calls) == 3
