@@ -311,12 +311,12 @@ def test_se3_lr_gives_the_regression_its_own_adam_group(separate):
     assert not separate or {id(p) for p in t.key.parameters()} <= {id(p) for p in groups[0]["params"]}
     optimizer = cfg.get_optimizer_preset().build(groups)  # what lerobot-train does
     assert [g["lr"] for g in optimizer.param_groups] == [3e-4, 1e-4]
-    before = [p.detach().clone() for p in (t.mlps["z"].parameters().__next__(), policy.attention.parameters().__next__())]
+    watched = (next(t.mlps["z"].parameters()), next(policy.attention.parameters()))  # one from each group
+    before = [p.detach().clone() for p in watched]
     loss, _ = policy(random_batch(cfg, 2))
     loss.backward()
     optimizer.step()
-    after = (t.mlps["z"].parameters().__next__(), policy.attention.parameters().__next__())
-    assert all(not torch.equal(b, a) for b, a in zip(before, after))
+    assert all(not torch.equal(b, a) for b, a in zip(before, watched))
 
 
 @pytest.mark.parametrize("separate,values", [(True, "summed"), (False, "summed"), (True, "per_channel")])
