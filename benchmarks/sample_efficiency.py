@@ -65,6 +65,8 @@ def evaluate(ckpt: Path, task: str, args, seed: int, n: int, out: Path) -> float
     info, stamp = out / "eval_info.json", out / "evaluated.json"
     weights = ckpt / "model.safetensors"
     what = {"checkpoint": str(Path(ckpt).resolve()), "seed": seed, "n_episodes": n}
+    if args.test_time_rotations > 1:
+        what["test_time_rotations"] = args.test_time_rotations
     if (info.is_file() and stamp.is_file() and weights.is_file() and json.loads(stamp.read_text()) == what
             and info.stat().st_mtime > weights.stat().st_mtime):
         return float(json.loads(info.read_text())["overall"]["avg_sum_reward"])
@@ -73,6 +75,8 @@ def evaluate(ckpt: Path, task: str, args, seed: int, n: int, out: Path) -> float
            f"--env.heightmap_source={args.heightmap_source}", f"--eval.n_episodes={n}",
            f"--eval.batch_size={args.eval_batch_size}", f"--seed={seed}", f"--policy.device={args.device}",
            f"--output_dir={out}"]  # fmt: skip
+    if args.test_time_rotations > 1:
+        cmd.append(f"--policy.test_time_rotations={args.test_time_rotations}")
     run(cmd, out.with_suffix(".log"))
     stamp.write_text(json.dumps(what) + "\n")
     return float(json.loads(info.read_text())["overall"]["avg_sum_reward"])
@@ -92,6 +96,7 @@ def pose_errors(ckpt: Path, task: str, args, seed: int, n: int) -> dict[str, flo
     from lerobot_transporter.viz.wrapper import load_policy, split_observation
 
     policy = load_policy(str(ckpt), device=args.device)
+    policy.config.test_time_rotations = args.test_time_rotations
     env = gym.make(gym_id(task), heightmap_source=args.heightmap_source, mode="test")
     errs = {"z": [], "yaw": [], "roll": [], "pitch": [], "tilt": []}
     try:
@@ -151,9 +156,14 @@ def _run_dir(args, task: str, n: int) -> Path:
     return args.workdir / task / f"n{n}{suffix}"
 
 
+def _eval_suffix(args) -> str:
+    """Evaluation directories of a test-time-rotation variant: ``val_<step>_ttr<K>``, ``test_ttr<K>``."""
+    return f"_ttr{args.test_time_rotations}" if args.test_time_rotations > 1 else ""
+
+
 def _row_key(r: dict) -> tuple:
     return (r["task"], r["demos"], r.get("steps"), r.get("tilt_frame"), r.get("networks"), r.get("values"),
-            r.get("se3_lr"), r.get("tag"))
+            r.get("se3_lr"), r.get("tag"), r.get("test_time_rotations"))
 
 
 def _same_run(cfg: dict, task: str, n: int, args) -> bool:
@@ -228,6 +238,7 @@ def write_table(results: list[dict], args, argv, eval_steps) -> None:
     results = [r for r in on_disk if _row_key(r) not in mine] + results
     settings = (f"{args.steps} steps, batch {args.batch_size}, width divisor {args.width_divisor}, lr {args.lr}, "
                 + (f"SE(3) regression lr {args.se3_lr}, " if args.se3_lr is not None else "")
+                + (f"{args.test_time_rotations} test-time rotations, " if args.test_time_rotations > 1 else "")
                 + f"{args.heightmap_source} heightmaps, checkpoints {eval_steps} validated on {args.val_episodes} "
                 f"episodes (seeds {args.val_seed}+), best tested on {args.test_episodes} episodes (seeds 1000+), "
                 f"device {args.device}")
@@ -260,6 +271,8 @@ def write_table(results: list[dict], args, argv, eval_steps) -> None:
             variant.append(f"lr {r['lr']:g}, regression lr {r['se3_lr']:g}")
         if r.get("tag"):
             variant.append(r["tag"])
+        if r.get("test_time_rotations"):
+            variant.append(f"{r['test_time_rotations']} test-time rotations")
         task = r["task"] + (f" ({', '.join(variant)})" if variant else "")
         lines.append(f"| {task} | {r['demos']} | {r.get('steps', '-')} | {100 * r['test']:.1f} | {ref} | {r['best_step']} | {vals} | {train_s} | {commands.index((r['command'], r['settings'])) + 1} |")
     se3 = [r for r in results if "mae" in r]
@@ -312,6 +325,10 @@ def build_parser() -> argparse.ArgumentParser:
                          "default: --lr)")
     ap.add_argument("--tag", default="", help="name suffix for this variant's run directories and table rows "
                     "(e.g. lr1e-4), so it sits beside the runs of other settings")
+    ap.add_argument("--test-time-rotations", type=int, default=1,
+                    help="evaluate with the policy's test_time_rotations=K (K rotated views averaged per "
+                         "action; 1 = the paper's single view). Training is unaffected, so a finished run is "
+                         "reused and only evaluated again, into val_<step>_ttr<K> / test_ttr<K>")
     ap.add_argument("--workdir", type=Path, default=Path("outputs/sample_efficiency"))
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/sample_efficiency.md"))
     ap.add_argument("--paper", action="store_true",
@@ -327,6 +344,8 @@ def main(argv=None) -> None:
         args.tasks, args.demos, args.steps = PAPER_TASKS, list(DEMO_COUNTS), 40000
         args.eval_steps, args.width_divisor, args.heightmap_source = [1000, 2000, 5000, 10000, 20000, 40000], 1, "cameras"
     eval_steps = sorted(set(args.eval_steps or [args.steps]))
+    if args.test_time_rotations < 1:
+        ap.error(f"--test-time-rotations: expected an integer >= 1, got {args.test_time_rotations}")
     if max(eval_steps) > args.steps:
         ap.error(f"--eval-steps: {max(eval_steps)} is beyond --steps {args.steps}")
     save_every = args.save_every or __import__("math").gcd(*eval_steps)
@@ -348,14 +367,17 @@ def main(argv=None) -> None:
             val = {}
             for step in eval_steps:
                 ckpt = train_dir / "checkpoints" / f"{step:06d}" / "pretrained_model"
-                val[step] = evaluate(ckpt, task, args, args.val_seed, args.val_episodes, run_dir / f"val_{step}")
+                val[step] = evaluate(ckpt, task, args, args.val_seed, args.val_episodes,
+                                     run_dir / f"val_{step}{_eval_suffix(args)}")
             best = max(val, key=lambda s: (val[s], -s))
             ckpt = train_dir / "checkpoints" / f"{best:06d}" / "pretrained_model"
-            test = evaluate(ckpt, task, args, 1000, args.test_episodes, run_dir / "test")
+            test = evaluate(ckpt, task, args, 1000, args.test_episodes, run_dir / f"test{_eval_suffix(args)}")
             row = {"task": task, "demos": n, "steps": args.steps, "lr": args.lr, "val": val, "best_step": best,
                    "test": test, "train_s": train_s, "checkpoint": str(ckpt)}
             if args.tag:
                 row["tag"] = args.tag
+            if args.test_time_rotations > 1:
+                row["test_time_rotations"] = args.test_time_rotations
             if _place_head(task) == "se3":
                 row["tilt_frame"], row["networks"] = _tilt_frame(task, args), _networks(task, args)
                 row["values"] = _values(task, args)

@@ -113,3 +113,43 @@ def test_an_evaluation_is_reused_only_for_its_own_checkpoint(se, tmp_path, monke
     assert se.evaluate(ckpts["000500"], "block-insertion", args, 1000, 5, test) == 0.05 and len(calls) == 1  # reused
     assert se.evaluate(ckpts["001000"], "block-insertion", args, 1000, 5, test) == 0.1 and len(calls) == 2
     assert se.evaluate(ckpts["001000"], "block-insertion", args, 2000, 5, test) == 0.1 and len(calls) == 3
+
+
+def test_test_time_rotations_are_evaluated_apart_and_reuse_the_training(se, tmp_path, monkeypatch):
+    """--test-time-rotations K passes the policy override to lerobot-eval, evaluates into its own
+    directories (never reusing a single-view score), keeps the run directory (so the training is
+    reused) and gets its own table row."""
+    calls = []
+
+    def fake_run(cmd, log):
+        calls.append(cmd)
+        out = Path(next(c for c in cmd if c.startswith("--output_dir=")).split("=", 1)[1])
+        out.mkdir(parents=True, exist_ok=True)
+        score = 0.9 if "--policy.test_time_rotations=6" in cmd else 0.8
+        (out / "eval_info.json").write_text(json.dumps({"overall": {"avg_sum_reward": score, "n_episodes": 5}}))
+
+    monkeypatch.setattr(se, "run", fake_run)
+    plain, ttr = _args(se, tmp_path), _args(se, tmp_path, "--test-time-rotations", "6")
+    assert se._run_dir(plain, "block-insertion", 1) == se._run_dir(ttr, "block-insertion", 1)
+    assert (se._eval_suffix(plain), se._eval_suffix(ttr)) == ("", "_ttr6")
+    ckpt = tmp_path / "ckpt"
+    ckpt.mkdir()
+    (ckpt / "model.safetensors").write_bytes(b"w")
+    out = tmp_path / "test"
+    assert se.evaluate(ckpt, "block-insertion", plain, 1000, 5, out) == 0.8
+    assert not any(c.startswith("--policy.test_time_rotations") for c in calls[-1])
+    # same directory forced: the single-view result is not reused for K = 6
+    assert se.evaluate(ckpt, "block-insertion", ttr, 1000, 5, out) == 0.9 and len(calls) == 2
+    assert se.evaluate(ckpt, "block-insertion", ttr, 1000, 5, out) == 0.9 and len(calls) == 2  # its own: reused
+
+    def row(test, **kw):
+        return {"task": "block-insertion", "demos": 1, "steps": 1500, "lr": 3e-4, "val": {"1000": test},
+                "best_step": 1000, "test": test, "train_s": 1.0, **kw}
+
+    se.write_table([row(0.8)], plain, ["plain"], [1000, 1500])
+    se.write_table([row(0.9, test_time_rotations=6)], ttr, ["ttr"], [1000, 1500])
+    rows = json.loads(plain.out.with_suffix(".json").read_text())
+    assert {(r.get("test_time_rotations"), r["test"]) for r in rows} == {(None, 0.8), (6, 0.9)}
+    assert "| block-insertion (6 test-time rotations) | 1 | 1500 | 90.0 |" in plain.out.read_text()
+    with pytest.raises(SystemExit):
+        se.main(["--test-time-rotations", "0", "--workdir", str(tmp_path / "w"), "--out", str(tmp_path / "o.md")])

@@ -53,6 +53,15 @@ class TransporterConfig(PreTrainedConfig):
             faster on CPUs with AMX/AVX512-BF16 (benchmarks/results/policy_speed.md); its
             argmax can differ from float32's by a pixel or a bin. Training is unaffected.
             (LeRobot's ``--policy.use_amp=true`` autocasts the whole eval loop instead.)
+        test_time_rotations: number K of scene rotations ``select_action`` averages over [-]
+            (test-time augmentation; not in the paper). 1 (default) = the paper's single view.
+            With K > 1 the input is also rotated about the image centre by k * 360 / K deg
+            (k = 1..K-1); each view's pick probabilities, and then its place probabilities
+            for the chosen pick, are rotated back and averaged over the views that see a
+            pixel, and the argmaxes are taken from the averages. The place bins need no
+            shift: the picked object and its target turn together. Costs K forward passes
+            per action; training ignores it. Override at evaluation with
+            ``lerobot-eval --policy.path=... --policy.test_time_rotations=6``.
 
     SE(3) place head (the paper's hybrid 6DoF model, facts §3.5)
         place_head: "se2" (default: the SE(2) model, x, y, yaw; place z read from the height
@@ -125,6 +134,7 @@ class TransporterConfig(PreTrainedConfig):
     width_divisor: int = 1
     correlation: str = "fft"
     inference_dtype: str = "float32"
+    test_time_rotations: int = 1
 
     # SE(3) place head
     place_head: str = "se2"
@@ -165,6 +175,10 @@ class TransporterConfig(PreTrainedConfig):
             raise ValueError(f"correlation: expected 'fft', 'grouped' or 'reference', got {self.correlation!r}")
         if self.inference_dtype not in ("float32", "bfloat16"):
             raise ValueError(f"inference_dtype: expected 'float32' or 'bfloat16', got {self.inference_dtype!r}")
+        if isinstance(self.test_time_rotations, bool) or not isinstance(self.test_time_rotations, int) \
+                or self.test_time_rotations < 1:
+            raise ValueError(f"test_time_rotations: expected an integer >= 1 (1 = no test-time rotations), "
+                             f"got {self.test_time_rotations!r}")
         if self.crop_size <= 0 or self.crop_size % 8:
             raise ValueError(f"crop_size: expected a positive multiple of 8 px, got {self.crop_size}")
         if self.n_rotations < 1:

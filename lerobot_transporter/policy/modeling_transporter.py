@@ -13,6 +13,10 @@ With ``place_head="se3"`` the place head is ``TransportSE3`` (24-channel FCNs): 
 logits as above from channels 0:3, plus z / roll / pitch regressed in a window around the
 place (``labels.se3_labels`` gives the targets, after the augmentation's world yaw), with
 ``se3_loss_weight`` x Huber losses added per DoF.
+
+Inference (``select_action``) takes the argmax of ``pick_distribution`` and then of
+``place_distribution`` given that pick; with ``test_time_rotations`` K > 1 both are averaged
+over K rotated copies of the scene (test-time augmentation, beyond the paper).
 """
 
 from __future__ import annotations
@@ -25,7 +29,8 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from torch import Tensor
 
 from .configuration_transporter import ACTION_DIM, ACTION_KEY, TransporterConfig
-from .labels import action_to_labels, labels_to_action, perturb, se3_labels, se3_labels_to_action, transform_yaw
+from .labels import (action_to_labels, image_transform_matrix, labels_to_action, perturb, se3_labels,
+                     se3_labels_to_action, transform_pixels, transform_yaw, warp_nearest)
 from .networks import SE3_DOFS, Attention, Transport, TransportSE3, scaled_widths
 
 
@@ -243,20 +248,112 @@ class TransporterPolicy(PreTrainedPolicy):
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
-        """(B, 1, 14): argmax pick pixel, argmax place pixel + bin -> two world poses."""
+        """(B, 1, 14): argmax pick pixel, argmax place pixel + bin -> two world poses (with
+        ``test_time_rotations`` > 1, the argmaxes of the view-averaged distributions)."""
+        raw, height = self.inputs(batch)
+        _, p0 = self.pick_distribution(raw)
+        _, p1, rot, features = self.place_distribution(raw, p0)
+        return self.action_from_pixels(p0, p1, rot, height, raw, features).unsqueeze(1)
+
+    # ---- inference: distributions and test-time rotations ------------------------------
+
+    def view_transforms(self, batch_size: int) -> list[Tensor]:
+        """The ``test_time_rotations`` scene rotations as (B, 3, 3) float64 pixel transforms
+        (``labels.image_transform_matrix`` layout): view k rotates the image about its centre by
+        k * 360 / K deg; view 0 is the identity."""
+        h, w = self.config.image_shape
+        k = self.config.test_time_rotations
+        pivot = torch.tensor([w / 2.0, h / 2.0], dtype=torch.float64).expand(batch_size, 2)
+        zero = torch.zeros(batch_size, 2, dtype=torch.float64)
+        return [image_transform_matrix(torch.full((batch_size,), 2.0 * math.pi * j / k, dtype=torch.float64),
+                                       zero, pivot) for j in range(k)]
+
+    def _views(self, raw: Tensor):
+        """Yield (rotated raw, transform, its inverse, (B, 1, H, W) mask of the original pixels
+        the view sees) for each test-time view; view 0 is ``raw`` itself, with inverse None."""
+        ones = torch.ones_like(raw[:, :1])
+        for j, m in enumerate(self.view_transforms(raw.shape[0])):
+            if j == 0:
+                yield raw, m, None, ones
+                continue
+            m = m.to(raw.device)
+            inv = torch.linalg.inv(m)
+            yield warp_nearest(raw, m), m, inv, warp_nearest(warp_nearest(ones, m), inv)
+
+    def pick_distribution(self, raw: Tensor) -> tuple[Tensor, Tensor]:
+        """Pick probabilities (B, H, W) (softmax over pixels) and their argmax (B, 2) (row, col).
+
+        With ``test_time_rotations`` K > 1 the probabilities are the mean over the K rotated
+        views, each rotated back to the original frame (a pixel averages the views that see it),
+        renormalised to sum to 1."""
+        h, w = self.config.image_shape
+        B = raw.shape[0]
+        if self.config.test_time_rotations == 1:
+            with self._autocast(raw.device):
+                logits = self.attention(raw).float().flatten(1)
+            idx = logits.argmax(dim=1)
+            return torch.softmax(logits, dim=1).view(B, h, w), torch.stack([idx // w, idx % w], dim=1)
+        total = torch.zeros(B, 1, h, w, device=raw.device)
+        count = torch.zeros_like(total)
+        for img, _, inv, seen in self._views(raw):
+            with self._autocast(raw.device):
+                logits = self.attention(img).float().flatten(1)
+            prob = torch.softmax(logits, dim=1).view(B, 1, h, w)
+            total += (prob if inv is None else warp_nearest(prob, inv)) * seen
+            count += seen
+        mean = (total / count.clamp_min(1.0)).view(B, h * w)
+        mean = mean / mean.sum(dim=1, keepdim=True)
+        idx = mean.argmax(dim=1)
+        return mean.view(B, h, w), torch.stack([idx // w, idx % w], dim=1)
+
+    def place_distribution(self, raw: Tensor, p0: Tensor):
+        """Place probabilities (B, n, H, W) (softmax over rotations x pixels) given the pick
+        ``p0`` (B, 2), their argmax pixel (B, 2) and bin (B,), and the transport's (key, kernel)
+        features of the original view (None with test-time rotations).
+
+        With ``test_time_rotations`` K > 1: the mean over the views in which the pick stays
+        inside the image (the pick moves with the scene; the bins do not shift, since the
+        picked object and its target rotate together), each rotated back pixel-wise, then
+        renormalised to sum to 1."""
         cfg = self.config
         h, w = cfg.image_shape
-        raw, height = self.inputs(batch)
-        with self._autocast(raw.device):
-            pick = self.attention(raw).float().flatten(1).argmax(dim=1)
-            p0 = torch.stack([pick // w, pick % w], dim=1)
-            key, kernel = self.transport.features(raw, p0)
-        key, kernel = key.float(), kernel.float()
-        place = self.transport.logits(key, kernel).flatten(1).argmax(dim=1)
-        rot = place // (h * w)
-        rest = place % (h * w)
-        p1 = torch.stack([rest // w, rest % w], dim=1)
-        return self.action_from_pixels(p0, p1, rot, height, raw, (key, kernel)).unsqueeze(1)
+        n = cfg.n_rotations
+        B = raw.shape[0]
+        if cfg.test_time_rotations == 1:
+            with self._autocast(raw.device):
+                key, kernel = self.transport.features(raw, p0)
+            key, kernel = key.float(), kernel.float()
+            logits = self.transport.logits(key, kernel).flatten(1)
+            features = (key, kernel)
+            prob = torch.softmax(logits, dim=1)
+            flat = logits.argmax(dim=1)
+        else:
+            total = torch.zeros(B, n, h, w, device=raw.device)
+            count = torch.zeros(B, 1, h, w, device=raw.device)
+            for img, m, inv, seen in self._views(raw):
+                if inv is None:
+                    q0, inside = p0, torch.ones(B, dtype=torch.bool, device=raw.device)
+                else:
+                    _, q0 = transform_pixels(p0.cpu(), m.cpu())
+                    q0 = q0.to(p0.device)
+                    inside = (q0[:, 0] >= 0) & (q0[:, 0] < h) & (q0[:, 1] >= 0) & (q0[:, 1] < w)
+                    q0 = torch.stack([q0[:, 0].clamp(0, h - 1), q0[:, 1].clamp(0, w - 1)], dim=1)
+                with self._autocast(raw.device):
+                    key, kernel = self.transport.features(img, q0)
+                logits = self.transport.logits(key.float(), kernel.float()).flatten(1)
+                view = torch.softmax(logits, dim=1).view(B, n, h, w)
+                if inv is not None:
+                    view = warp_nearest(view, inv)
+                weight = seen * inside.view(B, 1, 1, 1).to(seen.dtype)
+                total += view * weight
+                count += weight
+            prob = (total / count.clamp_min(1.0)).flatten(1)
+            prob = prob / prob.sum(dim=1, keepdim=True)
+            flat = prob.argmax(dim=1)
+            features = None
+        rot = flat // (h * w)
+        rest = flat % (h * w)
+        return prob.view(B, n, h, w), torch.stack([rest // w, rest % w], dim=1), rot, features
 
     def action_from_pixels(self, p0: Tensor, p1: Tensor, rot: Tensor, height: Tensor, raw: Tensor,
                            features: tuple[Tensor, Tensor] | None = None) -> Tensor:

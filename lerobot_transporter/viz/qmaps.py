@@ -1,9 +1,12 @@
 """Pick and place Q-maps of a ``TransporterPolicy``, as numpy arrays.
 
 Uses only the policy's public pieces: ``policy.inputs(batch)`` -> (raw (B, 6, H, W), height
-(B, H, W) m), ``policy.attention(raw)`` -> pick logits (B, H, W) and
-``policy.transport(raw, p0)`` -> place logits (B, n_rotations, H, W); pixel / yaw conversions
-come from ``lerobot_transporter.policy.labels``.
+(B, H, W) m), ``policy.pick_distribution(raw)`` -> pick probabilities (B, H, W) and argmax,
+``policy.place_distribution(raw, p0)`` -> place probabilities (B, n_rotations, H, W), argmax
+pixel and bin, and ``policy.action_from_pixels``: the very computation ``select_action`` makes,
+so the maps are the ones the policy acted on (view-averaged when the policy's
+``test_time_rotations`` > 1); pixel / yaw conversions come from
+``lerobot_transporter.policy.labels``.
 
 Conventions (``lerobot_transporter/schema.py``): pixels are ``(row, col)``, row along world +y,
 col along world +x; height maps in millimetres. Probabilities are the softmax the policy is
@@ -96,23 +99,13 @@ def compute_qmaps(policy, batch: dict, pick_pixel=None) -> list[QMaps]:
         with torch.no_grad():
             raw, height = policy.inputs(batch)
             B = raw.shape[0]
-            pick_logits = policy.attention(raw).reshape(B, H * W)
-            pick = torch.softmax(pick_logits.float(), dim=1).reshape(B, H, W)
-            if pick_pixel is None:
-                idx = pick_logits.argmax(dim=1)
-                p0 = torch.stack([idx // W, idx % W], dim=1)
-            else:
+            pick, p0 = policy.pick_distribution(raw)
+            if pick_pixel is not None:
                 p0 = torch.as_tensor(np.asarray(pick_pixel), dtype=torch.long).reshape(-1, 2).to(raw.device)
                 if p0.shape[0] == 1 and B > 1:
                     p0 = p0.expand(B, 2)
-            key, kernel = policy.transport.features(raw, p0)
-            place_logits = policy.transport.logits(key, kernel).reshape(B, n * H * W)
-            place = torch.softmax(place_logits.float(), dim=1).reshape(B, n, H, W)
-            flat = place_logits.argmax(dim=1)
-            rot = flat // (H * W)
-            rest = flat % (H * W)
-            p1 = torch.stack([rest // W, rest % W], dim=1)
-            action = policy.action_from_pixels(p0, p1, rot, height, raw, (key, kernel))  # as select_action
+            place, p1, rot, features = policy.place_distribution(raw, p0)
+            action = policy.action_from_pixels(p0, p1, rot, height, raw, features)  # as select_action
     finally:
         policy.train(was_training)
     out = []
