@@ -197,7 +197,8 @@ def train(task: str, n: int, demo_root: Path, run_dir: Path, args, save_every: i
             raise SystemExit(f"sample_efficiency: {run_dir} holds a finished run with other settings "
                              f"(lr, batch, width, demos or SE(3) head; see {cfg_path}); give this run its own "
                              "--tag or --workdir")
-        return spent["seconds"]
+        # the timing is of the run's last schedule: a shorter schedule reused from a longer run has none
+        return spent["seconds"] if spent.get("steps") == args.steps else None
     log = run_dir / "train.log"
     last = max((s for s in done if s < args.steps), default=None)
     cfg_path = train_dir / "checkpoints" / f"{last:06d}" / "pretrained_model" / "train_config.json" if last else None

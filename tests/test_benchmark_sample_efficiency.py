@@ -57,6 +57,13 @@ def test_a_finished_run_is_reused_only_with_its_own_settings(se, tmp_path):
     (ckpt / "train_config.json").write_text(json.dumps(_train_config(se, made, task, n)))
     (run_dir / "train_time.json").write_text(json.dumps({"seconds": 123.0, "steps": 1500}))
     assert se.train(task, n, tmp_path / "demos", run_dir, made, 500) == 123.0  # reused, nothing run
+    # a shorter schedule of the same run is reused too, without the longer schedule's timing
+    short = _args(se, tmp_path, "--se3-lr", "1e-4", "--se3-values", "per_channel")
+    short.steps = 1000
+    (run_dir / "train" / "checkpoints" / "001000" / "pretrained_model").mkdir(parents=True)
+    (run_dir / "train" / "checkpoints" / "001000" / "pretrained_model" / "train_config.json").write_text(
+        json.dumps(_train_config(se, short, task, n)))
+    assert se.train(task, n, tmp_path / "demos", run_dir, short, 500) is None
     for other in (["--se3-values", "per_channel"], ["--se3-lr", "3e-4", "--se3-values", "per_channel"],
                   ["--se3-lr", "1e-4"]):
         args = _args(se, tmp_path, *other)
