@@ -10,7 +10,8 @@ is its own.
     python benchmarks/policy_speed.py --batch-sizes 1 --repeats 1 --impls fft reference
 
 ``--impls`` names a correlation, optionally with ``-bf16`` for ``inference_dtype=bfloat16``
-(``select_action`` only; training always runs float32). ``--reference-batch-sizes`` limits
+and ``-ttr<K>`` for ``test_time_rotations=K`` (both ``select_action`` only; training always
+runs float32, one view), e.g. ``fft-bf16-ttr6``. ``--reference-batch-sizes`` limits
 the slow reference's training steps to those batch sizes (default: all).
 """
 
@@ -34,9 +35,14 @@ def run_case(impl: str, batch_size: int, repeats: int, threads: int, what: str) 
     from lerobot_transporter.policy.modeling_transporter import TransporterPolicy
 
     torch.manual_seed(0)
-    correlation, _, precision = impl.partition("-")
-    dtype = {"": "float32", "bf16": "bfloat16"}[precision]
-    cfg = TransporterConfig(device="cpu", correlation=correlation, augment=True, inference_dtype=dtype)
+    correlation, options = impl.split("-")[0], impl.split("-")[1:]
+    dtype = "bfloat16" if "bf16" in options else "float32"
+    views = next((int(o[3:]) for o in options if o.startswith("ttr")), 1)
+    unknown = [o for o in options if o != "bf16" and not (o.startswith("ttr") and o[3:].isdigit())]
+    if unknown:
+        raise SystemExit(f"--impls: unknown option(s) {unknown} in {impl!r}; expected -bf16 and/or -ttr<K>")
+    cfg = TransporterConfig(device="cpu", correlation=correlation, augment=True, inference_dtype=dtype,
+                            test_time_rotations=views)
     policy = TransporterPolicy(cfg)
     H, W = cfg.image_shape
     action = torch.tensor([0.5, 0.0, 0.01, 0, 0, 0, 1, 0.6, 0.1, 0.02, 0, 0, 0.3826834, 0.9238795])
@@ -87,7 +93,7 @@ def main() -> None:
         return
 
     ref_bs = args.reference_batch_sizes or args.batch_sizes
-    train_impls = [i for i in args.impls if not i.endswith("-bf16")]
+    train_impls = [i for i in args.impls if "-" not in i]  # -bf16 / -ttr<K> change select_action only
     cases = [] if args.no_select else [(i, 1, "select") for i in args.impls]
     if not args.no_train:
         cases += [(i, b, "train") for b in args.batch_sizes for i in train_impls if i != "reference" or b in ref_bs]
@@ -109,11 +115,13 @@ def main() -> None:
 
 
 def render(results: list[dict], args) -> str:
-    base = {(r["what"], r["batch_size"]): r["seconds"] for r in results if r["impl"] == "reference"}
+    # ratios against the reference implementation, or against plain fft in a run without it
+    baseline = "reference" if any(r["impl"] == "reference" for r in results) else "fft"
+    base = {(r["what"], r["batch_size"]): r["seconds"] for r in results if r["impl"] == baseline}
     lines = [f"Command: `python benchmarks/policy_speed.py {' '.join(sys.argv[1:])}`", "",
              f"Paper-size TransporterPolicy on CPU, {args.threads} threads, {os.cpu_count()} CPUs; best of "
              f"{args.repeats} timed repetition(s) after a warm-up; each case in its own process.", "",
-             "| what | batch | impl | s | s/sample | vs reference | peak RSS GB |", "|---|---|---|---|---|---|---|"]
+             f"| what | batch | impl | s | s/sample | vs {baseline} | peak RSS GB |", "|---|---|---|---|---|---|---|"]
     for r in results:
         ref = base.get((r["what"], r["batch_size"]))
         ratio = f"{ref / r['seconds']:.2f}x" if ref else "-"
