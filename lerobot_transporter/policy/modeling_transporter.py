@@ -268,17 +268,30 @@ class TransporterPolicy(PreTrainedPolicy):
         return [image_transform_matrix(torch.full((batch_size,), 2.0 * math.pi * j / k, dtype=torch.float64),
                                        zero, pivot) for j in range(k)]
 
-    def _views(self, raw: Tensor):
-        """Yield (rotated raw, transform, its inverse, (B, 1, H, W) mask of the original pixels
-        the view sees) for each test-time view; view 0 is ``raw`` itself, with inverse None."""
+    def _view_mean(self, raw: Tensor, view_probs) -> Tensor:
+        """Mean over the test-time views of ``view_probs(img, transform)`` -> (probabilities
+        (B, C, H, W) in that view's frame, (B,) bool "the view counts for this sample" or None for
+        all), each rotated back to the original frame. A pixel averages the views that see it;
+        the result is renormalised to sum to 1 over C x H x W. View 0 is ``raw`` itself."""
+        B = raw.shape[0]
         ones = torch.ones_like(raw[:, :1])
-        for j, m in enumerate(self.view_transforms(raw.shape[0])):
-            if j == 0:
-                yield raw, m, None, ones
-                continue
+        total = count = None
+        for j, m in enumerate(self.view_transforms(B)):
             m = m.to(raw.device)
-            inv = torch.linalg.inv(m)
-            yield warp_nearest(raw, m), m, inv, warp_nearest(warp_nearest(ones, m), inv)
+            if j == 0:
+                prob, valid = view_probs(raw, m)
+                seen = ones
+            else:
+                inv = torch.linalg.inv(m)
+                prob, valid = view_probs(warp_nearest(raw, m), m)
+                prob = warp_nearest(prob, inv)
+                seen = warp_nearest(warp_nearest(ones, m), inv)
+            if valid is not None:
+                seen = seen * valid.view(B, 1, 1, 1).to(seen.dtype)
+            total = prob * seen if total is None else total + prob * seen
+            count = seen if count is None else count + seen
+        mean = (total / count.clamp_min(1.0)).flatten(1)
+        return (mean / mean.sum(dim=1, keepdim=True)).view_as(total)
 
     def pick_distribution(self, raw: Tensor) -> tuple[Tensor, Tensor]:
         """Pick probabilities (B, H, W) (softmax over pixels) and their argmax (B, 2) (row, col).
@@ -288,21 +301,18 @@ class TransporterPolicy(PreTrainedPolicy):
         renormalised to sum to 1."""
         h, w = self.config.image_shape
         B = raw.shape[0]
+
+        def view_probs(img: Tensor, _m: Tensor):
+            with self._autocast(img.device):
+                logits = self.attention(img).float().flatten(1)
+            return torch.softmax(logits, dim=1).view(B, 1, h, w), None
+
         if self.config.test_time_rotations == 1:
             with self._autocast(raw.device):
                 logits = self.attention(raw).float().flatten(1)
             idx = logits.argmax(dim=1)
             return torch.softmax(logits, dim=1).view(B, h, w), torch.stack([idx // w, idx % w], dim=1)
-        total = torch.zeros(B, 1, h, w, device=raw.device)
-        count = torch.zeros_like(total)
-        for img, _, inv, seen in self._views(raw):
-            with self._autocast(raw.device):
-                logits = self.attention(img).float().flatten(1)
-            prob = torch.softmax(logits, dim=1).view(B, 1, h, w)
-            total += (prob if inv is None else warp_nearest(prob, inv)) * seen
-            count += seen
-        mean = (total / count.clamp_min(1.0)).view(B, h * w)
-        mean = mean / mean.sum(dim=1, keepdim=True)
+        mean = self._view_mean(raw, view_probs).view(B, h * w)
         idx = mean.argmax(dim=1)
         return mean.view(B, h, w), torch.stack([idx // w, idx % w], dim=1)
 
@@ -328,27 +338,17 @@ class TransporterPolicy(PreTrainedPolicy):
             prob = torch.softmax(logits, dim=1)
             flat = logits.argmax(dim=1)
         else:
-            total = torch.zeros(B, n, h, w, device=raw.device)
-            count = torch.zeros(B, 1, h, w, device=raw.device)
-            for img, m, inv, seen in self._views(raw):
-                if inv is None:
-                    q0, inside = p0, torch.ones(B, dtype=torch.bool, device=raw.device)
-                else:
-                    _, q0 = transform_pixels(p0.cpu(), m.cpu())
-                    q0 = q0.to(p0.device)
-                    inside = (q0[:, 0] >= 0) & (q0[:, 0] < h) & (q0[:, 1] >= 0) & (q0[:, 1] < w)
-                    q0 = torch.stack([q0[:, 0].clamp(0, h - 1), q0[:, 1].clamp(0, w - 1)], dim=1)
-                with self._autocast(raw.device):
+            def view_probs(img: Tensor, m: Tensor):
+                _, q0 = transform_pixels(p0.cpu(), m.cpu())
+                q0 = q0.to(p0.device)
+                inside = (q0[:, 0] >= 0) & (q0[:, 0] < h) & (q0[:, 1] >= 0) & (q0[:, 1] < w)
+                q0 = torch.stack([q0[:, 0].clamp(0, h - 1), q0[:, 1].clamp(0, w - 1)], dim=1)
+                with self._autocast(img.device):
                     key, kernel = self.transport.features(img, q0)
                 logits = self.transport.logits(key.float(), kernel.float()).flatten(1)
-                view = torch.softmax(logits, dim=1).view(B, n, h, w)
-                if inv is not None:
-                    view = warp_nearest(view, inv)
-                weight = seen * inside.view(B, 1, 1, 1).to(seen.dtype)
-                total += view * weight
-                count += weight
-            prob = (total / count.clamp_min(1.0)).flatten(1)
-            prob = prob / prob.sum(dim=1, keepdim=True)
+                return torch.softmax(logits, dim=1).view(B, n, h, w), inside
+
+            prob = self._view_mean(raw, view_probs).flatten(1)
             flat = prob.argmax(dim=1)
             features = None
         rot = flat // (h * w)

@@ -90,9 +90,7 @@ def compute_qmaps(policy, batch: dict, pick_pixel=None) -> list[QMaps]:
     """
     import torch
 
-    cfg = policy.config
-    H, W = cfg.image_shape
-    n = cfg.n_rotations
+    n = policy.config.n_rotations
     was_training = policy.training
     policy.eval()
     try:
