@@ -286,13 +286,17 @@ def write_table(results: list[dict], args, argv, eval_steps) -> None:
             "tilt frame the model was trained with); tilt is the angle between the predicted and the oracle's "
             "swing (the rotation away from upright), free of yaw errors:",
             "",
-            "| task | networks | tilt frame | values | lr | demos | steps | z mm | roll deg | pitch deg | yaw deg | tilt deg |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|",
+            "| task | networks | tilt frame | values | lr | test-time rotations | demos | steps | checkpoint "
+            "| z mm | roll deg | pitch deg | yaw deg | tilt deg |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         for r in se3:
             m = r["mae"]
-            lines.append(f"| {r['task']} | {r.get('networks', 'shared')} | {r.get('tilt_frame', 'yaw')} | {r.get('values', 'summed')} | {r.get('lr', '-')}{f" (regression {r['se3_lr']:g})" if r.get('se3_lr') is not None else ""} | {r['demos']} | {r.get('steps', '-')} | {m['z']} "
-                         f"| {m['roll']} | {m['pitch']} | {m['yaw']} | {m.get('tilt', '-')} |")
+            lr = f"{r.get('lr', '-')}" + (f" (regression {r['se3_lr']:g})" if r.get("se3_lr") is not None else "")
+            lines.append(f"| {r['task']} | {r.get('networks', 'shared')} | {r.get('tilt_frame', 'yaw')} "
+                         f"| {r.get('values', 'summed')} | {lr} | {r.get('test_time_rotations') or 1} | {r['demos']} "
+                         f"| {r.get('steps', '-')} | {r['best_step']} | {m['z']} | {m['roll']} | {m['pitch']} "
+                         f"| {m['yaw']} | {m.get('tilt', '-')} |")
     args.out.write_text("\n".join(lines) + "\n")
     print("\n".join(lines), flush=True)
 

@@ -92,7 +92,10 @@ def test_rows_of_other_invocations_survive_a_rerun(se, tmp_path):
         (10, "summed", 0.4, "first"), (100, "per_channel", 0.7, "second"), (100, "summed", 0.6, "third")]
     table = args.out.read_text()
     assert "block-insertion-sixdof (per-channel values, lr 0.0003, regression lr 0.0001) | 100 | 1500 | 70.0" in table
-    assert "| separate | world | per_channel | 0.0003 (regression 0.0001) | 100 | 1500 |" in table
+    assert "| separate | world | per_channel | 0.0003 (regression 0.0001) | 1 | 100 | 1500 | 1000 |" in table
+    # a test-time-rotation row's pose errors say so: they are not the single view's
+    se.write_table([row(100, 0.65, test_time_rotations=6)], args, ["fourth"], [1000, 1500])
+    assert "| separate | world | summed | 0.0003 | 6 | 100 | 1500 | 1000 |" in args.out.read_text()
 
 
 def test_an_evaluation_is_reused_only_for_its_own_checkpoint(se, tmp_path, monkeypatch):
