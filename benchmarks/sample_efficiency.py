@@ -148,11 +148,14 @@ def _se3_lr(task: str, args) -> float | None:
 
 def _run_dir(args, task: str, n: int) -> Path:
     """``workdir/task/n<demos>``; an SE(3) run with non-default head settings gets its own
-    ``n<demos>[_shared][_tilt-yaw][_per-channel]`` so the variants can sit side by side."""
+    ``n<demos>[_shared][_tilt-yaw][_per-channel][_se3lr<lr>][_rot<deg>][_<tag>]`` so the variants
+    can sit side by side."""
     suffix = ("_shared" if _networks(task, args) == "shared" else "") + (
         "_tilt-yaw" if _tilt_frame(task, args) == "yaw" else "") + (
         "_per-channel" if _values(task, args) == "per_channel" else "") + (
-        f"_se3lr{args.se3_lr:g}" if _se3_lr(task, args) is not None else "") + (f"_{args.tag}" if args.tag else "")
+        f"_se3lr{args.se3_lr:g}" if _se3_lr(task, args) is not None else "") + (
+        f"_rot{args.aug_rotation_std_deg:g}" if args.aug_rotation_std_deg is not None else "") + (
+        f"_{args.tag}" if args.tag else "")
     return args.workdir / task / f"n{n}{suffix}"
 
 
@@ -163,7 +166,14 @@ def _eval_suffix(args) -> str:
 
 def _row_key(r: dict) -> tuple:
     return (r["task"], r["demos"], r.get("steps"), r.get("tilt_frame"), r.get("networks"), r.get("values"),
-            r.get("se3_lr"), r.get("tag"), r.get("test_time_rotations"))
+            r.get("se3_lr"), r.get("tag"), r.get("test_time_rotations"), r.get("aug_rotation_std_deg"))
+
+
+def _default_aug_rotation_std_deg() -> float:
+    """TransporterConfig's default augmentation rotation std [deg] (imported lazily: lerobot)."""
+    from lerobot_transporter.policy.configuration_transporter import TransporterConfig
+
+    return TransporterConfig.__dataclass_fields__["aug_rotation_std_deg"].default
 
 
 def _same_run(cfg: dict, task: str, n: int, args) -> bool:
@@ -175,7 +185,11 @@ def _same_run(cfg: dict, task: str, n: int, args) -> bool:
         pol.get("se3_tilt_frame", "yaw") == args.se3_tilt_frame
         and pol.get("se3_separate_networks", False) == (_networks(task, args) == "separate")
         and pol.get("se3_values", "summed") == args.se3_values and pol.get("se3_lr") == args.se3_lr)
+    # runs made before the benchmark passed it trained at the policy's default (60 deg)
+    default_rot = _default_aug_rotation_std_deg()
+    rot = default_rot if args.aug_rotation_std_deg is None else args.aug_rotation_std_deg
     return (cfg.get("batch_size") == args.batch_size and pol.get("lr") == args.lr
+            and pol.get("aug_rotation_std_deg", default_rot) == rot
             and pol.get("width_divisor") == args.width_divisor and cfg.get("dataset", {}).get("episodes") == list(range(n))
             and pol.get("place_head") == _place_head(task) and same_frame)
 
@@ -219,6 +233,8 @@ def train(task: str, n: int, demo_root: Path, run_dir: Path, args, save_every: i
                      if _place_head(task) == "se3" else [])
         run([str(BIN / "lerobot-train"), "--policy.type=transporter", f"--policy.place_head={_place_head(task)}",
              *se3_flags, f"--policy.width_divisor={args.width_divisor}",
+             *([f"--policy.aug_rotation_std_deg={args.aug_rotation_std_deg}"]
+               if args.aug_rotation_std_deg is not None else []),
              f"--policy.lr={args.lr}", f"--policy.device={args.device}", f"--dataset.repo_id=local/ravens_{task}",
              f"--dataset.root={demo_root}", f"--dataset.episodes={episodes}", f"--steps={args.steps}",
              f"--batch_size={args.batch_size}", f"--save_freq={save_every}", "--env_eval_freq=0", "--num_workers=0",
@@ -239,6 +255,8 @@ def write_table(results: list[dict], args, argv, eval_steps) -> None:
     results = [r for r in on_disk if _row_key(r) not in mine] + results
     settings = (f"{args.steps} steps, batch {args.batch_size}, width divisor {args.width_divisor}, lr {args.lr}, "
                 + (f"SE(3) regression lr {args.se3_lr}, " if args.se3_lr is not None else "")
+                + (f"augmentation rotation std {args.aug_rotation_std_deg:g} deg, "
+                   if args.aug_rotation_std_deg is not None else "")
                 + (f"{args.test_time_rotations} test-time rotations, " if args.test_time_rotations > 1 else "")
                 + f"{args.heightmap_source} heightmaps, checkpoints {eval_steps} validated on {args.val_episodes} "
                 f"episodes (seeds {args.val_seed}+), best tested on {args.test_episodes} episodes (seeds 1000+), "
@@ -270,6 +288,8 @@ def write_table(results: list[dict], args, argv, eval_steps) -> None:
             variant.append("per-channel values")
         if r.get("se3_lr") is not None:
             variant.append(f"lr {r['lr']:g}, regression lr {r['se3_lr']:g}")
+        if r.get("aug_rotation_std_deg") is not None:
+            variant.append(f"augmentation rotation std {r['aug_rotation_std_deg']:g} deg")
         if r.get("tag"):
             variant.append(r["tag"])
         if r.get("test_time_rotations"):
@@ -328,6 +348,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--se3-lr", type=float, default=None,
                     help="SE(3) head: learning rate of the regression's own parameters (policy se3_lr; "
                          "default: --lr)")
+    ap.add_argument("--aug-rotation-std-deg", type=float, default=None,
+                    help="the policy's aug_rotation_std_deg: standard deviation of the training augmentation's "
+                         "rotation [deg] (default: the policy's, 60 as in the paper; 180 is close to uniform "
+                         "over all orientations)")
     ap.add_argument("--tag", default="", help="name suffix for this variant's run directories and table rows "
                     "(e.g. lr1e-4), so it sits beside the runs of other settings")
     ap.add_argument("--test-time-rotations", type=int, default=1,
@@ -349,6 +373,8 @@ def main(argv=None) -> None:
         args.tasks, args.demos, args.steps = PAPER_TASKS, list(DEMO_COUNTS), 40000
         args.eval_steps, args.width_divisor, args.heightmap_source = [1000, 2000, 5000, 10000, 20000, 40000], 1, "cameras"
     eval_steps = sorted(set(args.eval_steps or [args.steps]))
+    if args.aug_rotation_std_deg is not None and not args.aug_rotation_std_deg >= 0:
+        ap.error(f"--aug-rotation-std-deg: expected a number of degrees >= 0, got {args.aug_rotation_std_deg}")
     if args.test_time_rotations < 1:
         ap.error(f"--test-time-rotations: expected an integer >= 1, got {args.test_time_rotations}")
     if max(eval_steps) > args.steps:
@@ -381,6 +407,8 @@ def main(argv=None) -> None:
                    "test": test, "train_s": train_s, "checkpoint": str(ckpt)}
             if args.tag:
                 row["tag"] = args.tag
+            if args.aug_rotation_std_deg is not None:
+                row["aug_rotation_std_deg"] = args.aug_rotation_std_deg
             if args.test_time_rotations > 1:
                 row["test_time_rotations"] = args.test_time_rotations
             if _place_head(task) == "se3":

@@ -44,6 +44,8 @@ def test_head_variants_get_their_own_run_dirs(se, tmp_path):
                       ["--se3-tilt-frame", "yaw"], ["--tag", "lr1e-4"])
     }
     assert dirs == {"n100", "n100_per-channel", "n100_se3lr0.0001", "n100_shared", "n100_tilt-yaw", "n100_lr1e-4"}
+    # a training-augmentation variant gets its own run too, for SE(2) tasks as well
+    assert se._run_dir(_args(se, tmp_path, "--aug-rotation-std-deg", "180"), "block-insertion", 1).name == "n1_rot180"
     # SE(3) options do not rename (or retrain) an SE(2) task's run
     assert se._run_dir(_args(se, tmp_path, "--se3-values", "per_channel", "--se3-lr", "1e-4"), "block-insertion", 10).name == "n10"
 
@@ -163,3 +165,30 @@ def test_test_time_rotations_are_evaluated_apart_and_reuse_the_training(se, tmp_
     assert "| block-insertion (6 test-time rotations) | 1 | 1500 | 90.0 |" in plain.out.read_text()
     with pytest.raises(SystemExit):
         se.main(["--test-time-rotations", "0", "--workdir", str(tmp_path / "w"), "--out", str(tmp_path / "o.md")])
+
+
+def test_the_augmentation_rotation_is_passed_checked_and_labelled(se, tmp_path, monkeypatch):
+    """--aug-rotation-std-deg reaches lerobot-train as the policy field, a run trained at another
+    rotation std is never reused for it (a run saved without the field counts as the policy's
+    default, 60 deg), its row says so, and a negative value is refused up front."""
+    task, n = "block-insertion", 1
+    wide = _args(se, tmp_path, "--aug-rotation-std-deg", "180")
+    cfg = _train_config(se, wide, task, n)
+    assert not se._same_run(cfg, task, n, wide)  # no field = trained at the default 60 deg
+    cfg["policy"]["aug_rotation_std_deg"] = 180.0
+    assert se._same_run(cfg, task, n, wide) and not se._same_run(cfg, task, n, _args(se, tmp_path))
+    assert se._same_run(_train_config(se, _args(se, tmp_path), task, n), task, n,
+                        _args(se, tmp_path, "--aug-rotation-std-deg", "60"))
+    calls = []
+    monkeypatch.setattr(se, "run", lambda cmd, log: calls.append(cmd))
+    for args in (wide, _args(se, tmp_path)):
+        se._run_dir(args, task, n).mkdir(parents=True)
+        se.train(task, n, tmp_path / "demos", se._run_dir(args, task, n), args, 500)
+    assert "--policy.aug_rotation_std_deg=180.0" in calls[0]
+    assert not any(c.startswith("--policy.aug_rotation_std_deg") for c in calls[1])
+    row = {"task": task, "demos": n, "steps": 1500, "lr": 3e-4, "val": {"1000": 0.9}, "best_step": 1000,
+           "test": 0.9, "train_s": 1.0, "aug_rotation_std_deg": 180.0}
+    se.write_table([row], wide, ["wide"], [1000, 1500])
+    assert "| block-insertion (augmentation rotation std 180 deg) | 1 | 1500 | 90.0 |" in wide.out.read_text()
+    with pytest.raises(SystemExit):
+        se.main(["--aug-rotation-std-deg", "-1", "--workdir", str(tmp_path / "w"), "--out", str(tmp_path / "o.md")])

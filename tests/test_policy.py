@@ -88,6 +88,10 @@ def test_config_registered_with_paper_defaults():
     assert opt.lr == 1e-4 and opt.grad_clip_norm == 0.0
     assert cfg.get_scheduler_preset() is None
     assert (cfg.n_rotations, cfg.crop_size, cfg.width_divisor, cfg.image_shape) == (36, 64, 1, (320, 160))
+    assert cfg.aug_rotation_std_deg == 60.0
+    for bad in (-1.0, float("nan")):
+        with pytest.raises(ValueError, match="aug_rotation_std_deg"):
+            TransporterConfig(device="cpu", aug_rotation_std_deg=bad)
 
 
 def test_resnet43_8s_paper_parameter_counts():

@@ -113,7 +113,9 @@ class TransporterConfig(PreTrainedConfig):
         augment: random SE(2) augmentation of image and labels inside ``forward`` (Ravens
             ``perturb``: rotation ~ N(0, aug_rotation_std_deg^2), translation ~
             N(0, (min(H, W) / 6)^2) px per axis, nearest neighbour, zero border).
-        aug_rotation_std_deg: standard deviation of the augmentation rotation [deg].
+        aug_rotation_std_deg: standard deviation of the augmentation rotation [deg] (60, the
+            paper's). Angles wrap, so 180 is close to uniform over all orientations (beyond the
+            paper: a demo's scene is then seen at every orientation the test scenes take).
         lr: Adam learning rate [-] (paper 1e-4).
         adam_eps: Adam epsilon [-] (1e-7, TensorFlow's default used by Ravens).
         grad_clip_norm: gradient-norm clip, 0 disables [-] (paper: none).
@@ -179,6 +181,9 @@ class TransporterConfig(PreTrainedConfig):
                 or self.test_time_rotations < 1:
             raise ValueError(f"test_time_rotations: expected an integer >= 1 (1 = no test-time rotations), "
                              f"got {self.test_time_rotations!r}")
+        if not self.aug_rotation_std_deg >= 0:
+            raise ValueError(f"aug_rotation_std_deg: expected a standard deviation >= 0 deg, "
+                             f"got {self.aug_rotation_std_deg}")
         if self.crop_size <= 0 or self.crop_size % 8:
             raise ValueError(f"crop_size: expected a positive multiple of 8 px, got {self.crop_size}")
         if self.n_rotations < 1:
