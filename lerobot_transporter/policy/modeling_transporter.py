@@ -301,17 +301,17 @@ class TransporterPolicy(PreTrainedPolicy):
         renormalised to sum to 1."""
         h, w = self.config.image_shape
         B = raw.shape[0]
+        if self.config.test_time_rotations == 1:
+            with self._autocast(raw.device):
+                logits = self.attention(raw).float().flatten(1)
+            idx = logits.argmax(dim=1)
+            return torch.softmax(logits, dim=1).view(B, h, w), torch.stack([idx // w, idx % w], dim=1)
 
         def view_probs(img: Tensor, _m: Tensor):
             with self._autocast(img.device):
                 logits = self.attention(img).float().flatten(1)
             return torch.softmax(logits, dim=1).view(B, 1, h, w), None
 
-        if self.config.test_time_rotations == 1:
-            with self._autocast(raw.device):
-                logits = self.attention(raw).float().flatten(1)
-            idx = logits.argmax(dim=1)
-            return torch.softmax(logits, dim=1).view(B, h, w), torch.stack([idx // w, idx % w], dim=1)
         mean = self._view_mean(raw, view_probs).view(B, h * w)
         idx = mean.argmax(dim=1)
         return mean.view(B, h, w), torch.stack([idx // w, idx % w], dim=1)
