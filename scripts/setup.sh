@@ -24,6 +24,28 @@ find_python() {
   return 1
 }
 
+# Disk: the install below (torch's CUDA build with lerobot) peaked at about 9 GB on a fresh
+# machine: 6.4 GB stays in .venv, the downloaded wheels (~2.3 GB) pass through $TMPDIR. A full
+# disk otherwise shows up only as pip's "[Errno 28] No space left on device" after minutes of
+# compiling and downloading, so check first and say what is needed where.
+check_free() {  # check_free DIR NEED_MB
+  local free_mb; free_mb=$(df -Pm "$1" | awk 'NR == 2 {print $4}')
+  if [ -n "$free_mb" ] && [ "$free_mb" -lt "$2" ]; then
+    echo "setup: only ${free_mb} MB free on the filesystem of $1, and installing torch (a CUDA" \
+         "build) and lerobot needs about $2 MB there. Free some space, or set" \
+         "LEROBOT_TRANSPORTER_SKIP_DISK_CHECK=1 to try anyway." >&2
+    exit 1
+  fi
+}
+if ! { [ -x .venv/bin/python ] && .venv/bin/python -c 'import torch' 2>/dev/null; } && [ "${LEROBOT_TRANSPORTER_SKIP_DISK_CHECK:-0}" != 1 ]; then
+  tmp="${TMPDIR:-/tmp}"
+  if [ "$(df -P . | awk 'NR == 2 {print $1}')" = "$(df -P "$tmp" | awk 'NR == 2 {print $1}')" ]; then
+    check_free . 9500
+  else
+    check_free . 7000
+    check_free "$tmp" 3000
+  fi
+fi
 if [ ! -x .venv/bin/python ]; then
   PY="$(find_python)" || { echo "setup: no Python >= 3.12 found (set PYTHON=/path/to/python3.12)" >&2; exit 1; }
   echo "setup: creating .venv with $PY ($("$PY" --version))"
