@@ -24,8 +24,9 @@ find_python() {
   return 1
 }
 
-# Disk: the install below (torch's CUDA build with lerobot) peaked at about 9 GB on a fresh
-# machine: 6.4 GB stays in .venv, the downloaded wheels (~2.3 GB) pass through $TMPDIR. A full
+# Disk: the install below (pybullet's build, torch's CUDA build and lerobot) peaked 8.8 GB above
+# the starting use on a fresh machine: 6.4 GB stays in .venv, the rest (downloaded wheels, the
+# build) passes through $TMPDIR. A full
 # disk otherwise shows up only as pip's "[Errno 28] No space left on device" after minutes of
 # compiling and downloading, so check first and say what is needed where.
 check_free() {  # check_free DIR NEED_MB
@@ -39,7 +40,8 @@ check_free() {  # check_free DIR NEED_MB
 }
 if ! { [ -x .venv/bin/python ] && .venv/bin/python -c 'import torch' 2>/dev/null; } && [ "${LEROBOT_TRANSPORTER_SKIP_DISK_CHECK:-0}" != 1 ]; then
   tmp="${TMPDIR:-/tmp}"
-  if [ "$(df -P . | awk 'NR == 2 {print $1}')" = "$(df -P "$tmp" | awk 'NR == 2 {print $1}')" ]; then
+  # Same filesystem when df names the same mount point (device names such as tmpfs repeat).
+  if [ "$(df -P . | awk 'NR == 2 {print $NF}')" = "$(df -P "$tmp" | awk 'NR == 2 {print $NF}')" ]; then
     check_free . 9500
   else
     check_free . 7000
