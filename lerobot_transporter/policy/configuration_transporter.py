@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
-from lerobot.optim.optimizers import AdamConfig
+
+from .optim import TransporterAdamConfig
 
 ACTION_KEY = "action"
 ACTION_DIM = 14
@@ -48,11 +49,25 @@ class TransporterConfig(PreTrainedConfig):
         correlation: implementation of the 36-rotation cross-correlation: "fft" (default,
             fastest on CPU), "grouped" (one grouped conv2d) or "reference" (loop over
             samples and rotations). All give the same numbers up to float rounding.
-        inference_dtype: precision of the FCNs in ``select_action``: "float32" (default) or
-            "bfloat16" (autocast on CPU/CUDA; the correlations stay float32). bfloat16 is 2-3x
-            faster on CPUs with AMX/AVX512-BF16 (benchmarks/results/policy_speed.md); its
-            argmax can differ from float32's by a pixel or a bin. Training is unaffected.
-            (LeRobot's ``--policy.use_amp=true`` autocasts the whole eval loop instead.)
+        attention_padding: how the pick FCN sees the image: "square" (default, the paper's:
+            zero-padded to 320 x 320) or "none" (the 320 x 160 image itself: half the pick
+            FCN's pixels). Part of the fast variant (docs/benchmarks/policy_speed.md).
+        transport_query: how the query features reach the n rotation bins: "crops" (default,
+            the paper's: the query FCN on n rotated 64 px input crops around the pick) or
+            "features" (the query FCN once on a 96 px window around the pick, its output
+            rotated into the n bins: the "crop after network" variant in Ravens'
+            ``ravens/models/transport.py``; 1/16 of the query's pixels at 36 bins). With
+            place_head="se3" it applies to the regression's query as well. A different model
+            from the paper's, trained as such; the fast variant's other half.
+        inference_dtype: precision of the FCNs in ``select_action``: "float32" (default),
+            "bfloat16" or "auto" (bfloat16 where the hardware has it natively, else float32).
+            bfloat16 (autocast; the correlations stay float32) is 2-3x faster on CUDA and on
+            CPUs with AMX or AVX512-BF16, and about 15x slower than float32 on CPUs without
+            them, so there "bfloat16" warns once, naming the CPU capability, and runs
+            float32 (``policy.precision``). Its argmax can differ from float32's by a pixel
+            or a bin. Training is unaffected. LeRobot's ``--policy.use_amp=true`` (an
+            autocast around training and the eval loop; bfloat16 on CPU) gets the same
+            fallback on a CPU without native bfloat16.
         test_time_rotations: number K of scene rotations ``select_action`` averages over [-]
             (test-time augmentation; not in the paper). 1 (default) = the paper's single view.
             With K > 1 the input is also rotated about the image centre by k * 360 / K deg
@@ -118,6 +133,9 @@ class TransporterConfig(PreTrainedConfig):
             paper: a demo's scene is then seen at every orientation the test scenes take).
         lr: Adam learning rate [-] (paper 1e-4).
         adam_eps: Adam epsilon [-] (1e-7, TensorFlow's default used by Ravens).
+        adam_fused: run Adam as torch's fused kernel (one pass over all parameters) where the
+            parameters' device has it (CPU, CUDA) [-]. True (default) gives the same update as
+            the per-parameter loop, about 3x faster at paper size on CPU.
         grad_clip_norm: gradient-norm clip, 0 disables [-] (paper: none).
     """
 
@@ -135,6 +153,8 @@ class TransporterConfig(PreTrainedConfig):
     transport_channels: int = 3
     width_divisor: int = 1
     correlation: str = "fft"
+    attention_padding: str = "square"
+    transport_query: str = "crops"
     inference_dtype: str = "float32"
     test_time_rotations: int = 1
 
@@ -156,6 +176,7 @@ class TransporterConfig(PreTrainedConfig):
     aug_rotation_std_deg: float = 60.0
     lr: float = 1e-4
     adam_eps: float = 1e-7
+    adam_fused: bool = True
     grad_clip_norm: float = 0.0
 
     # LeRobot
@@ -175,8 +196,12 @@ class TransporterConfig(PreTrainedConfig):
             raise ValueError(f"height_unit: expected 'mm' or 'm', got {self.height_unit!r}")
         if self.correlation not in ("fft", "grouped", "reference"):
             raise ValueError(f"correlation: expected 'fft', 'grouped' or 'reference', got {self.correlation!r}")
-        if self.inference_dtype not in ("float32", "bfloat16"):
-            raise ValueError(f"inference_dtype: expected 'float32' or 'bfloat16', got {self.inference_dtype!r}")
+        if self.attention_padding not in ("square", "none"):
+            raise ValueError(f"attention_padding: expected 'square' (the paper's) or 'none', got {self.attention_padding!r}")
+        if self.transport_query not in ("crops", "features"):
+            raise ValueError(f"transport_query: expected 'crops' (the paper's) or 'features', got {self.transport_query!r}")
+        if self.inference_dtype not in ("float32", "bfloat16", "auto"):
+            raise ValueError(f"inference_dtype: expected 'float32', 'bfloat16' or 'auto', got {self.inference_dtype!r}")
         if isinstance(self.test_time_rotations, bool) or not isinstance(self.test_time_rotations, int) \
                 or self.test_time_rotations < 1:
             raise ValueError(f"test_time_rotations: expected an integer >= 1 (1 = no test-time rotations), "
@@ -251,8 +276,9 @@ class TransporterConfig(PreTrainedConfig):
     def reward_delta_indices(self) -> None:
         return None
 
-    def get_optimizer_preset(self) -> AdamConfig:
-        return AdamConfig(lr=self.lr, eps=self.adam_eps, grad_clip_norm=self.grad_clip_norm)
+    def get_optimizer_preset(self) -> TransporterAdamConfig:
+        return TransporterAdamConfig(lr=self.lr, eps=self.adam_eps, grad_clip_norm=self.grad_clip_norm,
+                                     fused=self.adam_fused)
 
     def get_scheduler_preset(self) -> None:
         return None

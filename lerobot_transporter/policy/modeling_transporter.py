@@ -32,6 +32,7 @@ from .configuration_transporter import ACTION_DIM, ACTION_KEY, TransporterConfig
 from .labels import (action_to_labels, image_transform_matrix, labels_to_action, perturb, se3_labels,
                      se3_labels_to_action, transform_pixels, transform_yaw, warp_nearest)
 from .networks import SE3_DOFS, Attention, Transport, TransportSE3, scaled_widths
+from .precision import fcn_dtype, guard_ambient_autocast
 
 
 class TransporterPolicy(PreTrainedPolicy):
@@ -43,15 +44,15 @@ class TransporterPolicy(PreTrainedPolicy):
         config.validate_features()
         self.config = config
         widths = scaled_widths(config.width_divisor)
-        self.attention = Attention(widths)
+        self.attention = Attention(widths, config.attention_padding)
         if config.place_head == "se3":
             self.transport = TransportSE3(config.n_rotations, config.crop_size, config.transport_channels,
                                           config.se3_channels, widths, config.correlation, config.se3_window,
                                           config.se3_rotation_window, config.se3_mlp_width,
-                                          config.se3_separate_networks, config.se3_values)
+                                          config.se3_separate_networks, config.se3_values, config.transport_query)
         else:
             self.transport = Transport(config.n_rotations, config.crop_size, config.transport_channels, widths,
-                                       config.correlation)
+                                       config.correlation, config.transport_query)
 
     # ---- LeRobot contract --------------------------------------------------------------
 
@@ -162,8 +163,16 @@ class TransporterPolicy(PreTrainedPolicy):
         return out
 
     def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
-        if self.config.place_head == "se3":
-            return self._forward_se3(batch, reduction)
+        """Training loss and info. Under LeRobot's ``use_amp`` (a bfloat16 autocast on CPU) on a
+        device without native bfloat16 the autocast is switched off, with a warning
+        (``precision.guard_ambient_autocast``): emulated bfloat16 is far slower than float32."""
+        with guard_ambient_autocast(self.attention.net.stem.weight.device):
+            if self.config.place_head == "se3":
+                return self._forward_se3(batch, reduction)
+            return self._forward_se2(batch, reduction)
+
+    def _forward_se2(self, batch: dict[str, Tensor], reduction: str) -> tuple[Tensor, dict]:
+        """``forward`` of the SE(2) model: info has loss_pick, loss_place and action_frames."""
         raw, _ = self.inputs(batch)
         p0, p1, rot = self.labels(batch[ACTION_KEY], raw.shape[0])
         # Frames flagged ``next.done`` are an episode's final observation: no action was
@@ -242,9 +251,13 @@ class TransporterPolicy(PreTrainedPolicy):
         return perturb(raw, p0, p1, rot_sigma=math.radians(self.config.aug_rotation_std_deg))
 
     def _autocast(self, device: torch.device):
-        """bfloat16 autocast for the FCNs when ``inference_dtype="bfloat16"``, else a no-op."""
-        bf16 = self.config.inference_dtype == "bfloat16" and device.type in ("cpu", "cuda")
-        return torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16)
+        """The FCNs' precision at inference: a bfloat16 autocast when ``inference_dtype`` resolves
+        to bfloat16 on ``device`` (``precision.fcn_dtype``: only where it is native), else the
+        ambient autocast (LeRobot's ``use_amp``) unless that is a bfloat16 one on a device
+        without native bfloat16 (``precision.guard_ambient_autocast``)."""
+        if device.type in ("cpu", "cuda") and fcn_dtype(self.config.inference_dtype, device) == torch.bfloat16:
+            return torch.autocast(device.type, dtype=torch.bfloat16)
+        return guard_ambient_autocast(device)
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:

@@ -115,19 +115,28 @@ def scaled_widths(divisor: int) -> tuple[int, ...]:
 # --------------------------------------------------------------------------------------
 
 
-class Attention(nn.Module):
-    """Pick FCN over the 6-channel input zero-padded to a square, normalised after padding;
-    one output channel cropped back to (H, W). Returns logits (B, H, W) (softmax over all
-    pixels is applied by the loss / argmax)."""
+#: How the pick FCN sees the image: "square" (the paper's: zero-padded to a square, as the
+#: original pads for its rotations) or "none" (the image as it is: half the pixels at 320x160).
+ATTENTION_PADDINGS = ("square", "none")
 
-    def __init__(self, widths: tuple[int, ...] = PAPER_WIDTHS):
+
+class Attention(nn.Module):
+    """Pick FCN over the 6-channel input, normalised after padding; one output channel cropped
+    back to (H, W). Returns logits (B, H, W) (softmax over all pixels is applied by the loss /
+    argmax). ``padding="square"`` (the paper's) zero-pads the input to a square first;
+    ``"none"`` runs the FCN on the (H, W) image itself (sides multiples of 8)."""
+
+    def __init__(self, widths: tuple[int, ...] = PAPER_WIDTHS, padding: str = "square"):
         super().__init__()
+        if padding not in ATTENTION_PADDINGS:
+            raise ValueError(f"attention padding: expected one of {ATTENTION_PADDINGS}, got {padding!r}")
+        self.padding = padding
         self.net = ResNet43_8s(6, 1, widths)
 
     def forward(self, raw: Tensor) -> Tensor:
         H, W = raw.shape[-2:]
-        side = max(H, W)
-        pr, pc = (side - H) // 2, (side - W) // 2
+        side = max(H, W) if self.padding == "square" else None
+        pr, pc = ((side - H) // 2, (side - W) // 2) if side else (0, 0)
         x = pad_and_normalize(raw, pr, pc)
         out = self.net(x)[:, 0]
         return out[:, pr:pr + H, pc:pc + W]
@@ -196,6 +205,24 @@ def correlate_grouped(key: Tensor, kernel: Tensor) -> Tensor:
     return out.view(B, n, *out.shape[-2:])
 
 
+def _sum_of_products(pairs) -> Tensor:
+    """``sum(x * y for x, y in pairs)`` accumulated in place: a loop over 3-24 channels or 36
+    bins, with no temporary the size of the whole product (einsum permutes and copies into a
+    bmm here, several times slower on CPU)."""
+    out = None
+    for x, y in pairs:
+        out = x * y if out is None else out.add_(x * y)
+    return out
+
+
+def _irfft2_corner(spec: Tensor, size: tuple[int, int], keep: tuple[int, int]) -> Tensor:
+    """``irfft2(spec, s=size)[..., :keep[0], :keep[1]]`` computing only what is kept: the
+    inverse FFT along the rows first, cut to ``keep[0]`` rows, then the inverse real FFT along
+    the columns of those rows alone (the kernel gradient keeps 65 of 384 rows)."""
+    rows = torch.fft.ifft(spec, n=size[0], dim=-2)[..., : keep[0], :]
+    return torch.fft.irfft(rows, n=size[1], dim=-1)[..., : keep[1]]
+
+
 class _FFTCorrelation(torch.autograd.Function):
     """'VALID' cross-correlation through real FFTs of the key's size, with a hand-written
     backward that stays in real FFTs too (autograd's own backward of ``rfft2`` with zero
@@ -207,7 +234,9 @@ class _FFTCorrelation(torch.autograd.Function):
     forward nor the gradients wrap around: every index they use stays inside the key.
     Backward, with ``G = rfft2(grad)`` (grad zero-padded to the key's size):
     ``grad_key = irfft2(sum_n G[b,n] Q[b,n,c])`` (the full convolution of grad with the kernel)
-    and ``grad_kernel = irfft2(K[b,c] conj(G[b,n]))`` cropped to the kernel's size.
+    and ``grad_kernel = irfft2(K[b,c] conj(G[b,n]))`` cropped to the kernel's size, of which only
+    the kernel's rows and columns are computed (``_irfft2_corner``). Channel and bin sums run as
+    loops (``_sum_of_products``); same numbers as the einsum form up to float rounding.
     """
 
     @staticmethod
@@ -216,7 +245,8 @@ class _FFTCorrelation(torch.autograd.Function):
         Hk, Wk = key.shape[-2:]
         fk = torch.fft.rfft2(key, s=(Hk, Wk))  # (B, C, Hk, Wk//2+1)
         fq = torch.fft.rfft2(kernel, s=(Hk, Wk))  # (B, n, C, ...)
-        prod = torch.einsum("bcij,bncij->bnij", fk, fq.conj())
+        # (B, n, Hk, Wk//2+1): sum over the channels c of K[b, c] conj(Q[b, n, c])
+        prod = _sum_of_products((fk[:, c].unsqueeze(1), fq[:, :, c].conj()) for c in range(fk.shape[1]))
         out = torch.fft.irfft2(prod, s=(Hk, Wk))[..., : Hk - kh + 1, : Wk - kw + 1]
         ctx.save_for_backward(fk, fq)
         ctx.shapes = (Hk, Wk, kh, kw)
@@ -229,10 +259,12 @@ class _FFTCorrelation(torch.autograd.Function):
         fg = torch.fft.rfft2(grad, s=(Hk, Wk))  # (B, n, Hk, Wk//2+1)
         grad_key = grad_kernel = None
         if ctx.needs_input_grad[0]:
-            grad_key = torch.fft.irfft2(torch.einsum("bnij,bncij->bcij", fg, fq), s=(Hk, Wk))
+            # (B, C, Hk, Wk//2+1): sum over the bins n of G[b, n] Q[b, n, c]
+            spec = _sum_of_products((fg[:, k].unsqueeze(1), fq[:, k]) for k in range(fq.shape[1]))
+            grad_key = torch.fft.irfft2(spec, s=(Hk, Wk))  # (B, C, Hk, Wk)
         if ctx.needs_input_grad[1]:
-            prod = torch.einsum("bcij,bnij->bncij", fk, fg.conj())
-            grad_kernel = torch.fft.irfft2(prod, s=(Hk, Wk))[..., :kh, :kw].contiguous()
+            prod = fk.unsqueeze(1) * fg.conj().unsqueeze(2)  # (B, n, C, Hk, Wk//2+1)
+            grad_kernel = _irfft2_corner(prod, (Hk, Wk), (kh, kw)).contiguous()
         return grad_key, grad_kernel
 
 
@@ -247,31 +279,72 @@ def correlate_fft(key: Tensor, kernel: Tensor) -> Tensor:
 CORRELATIONS = {"reference": correlate_reference, "grouped": correlate_grouped, "fft": correlate_fft}
 
 
+#: How the transport's query features reach the n rotation bins: "crops" (the paper's: the
+#: query FCN on n rotated crops of the input around the pick) or "features" (the query FCN once,
+#: on a window around the pick, and its output features rotated into the n bins: the "crop
+#: after network" variant left commented out in Ravens' ``ravens/models/transport.py``).
+TRANSPORT_QUERIES = ("crops", "features")
+
+
+def query_window(crop_size: int) -> int:
+    """Side [px] of the window the query FCN sees with ``query="features"``: the smallest
+    multiple of 8 that holds a ``crop_size`` square rotated by any angle about its centre
+    (96 for 64)."""
+    need = math.ceil(crop_size * math.sqrt(2)) + 2  # +-1 px of nearest-neighbour rounding
+    return 8 * math.ceil(need / 8)
+
+
 class Transport(nn.Module):
-    """Place head: key FCN on the padded image, query FCN on the n rotated crops around the
+    """Place head: key FCN on the padded image, query features rotated into n bins around the
     pick; the query features, padded by one row and column (bottom/right), are the kernel of a
-    cross-correlation with the key features -> logits (B, n, H, W)."""
+    cross-correlation with the key features -> logits (B, n, H, W).
+
+    ``query="crops"`` (the paper's): the query FCN runs on the n rotated input crops
+    (``rotated_crops``), B*n images of crop x crop. ``query="features"``: it runs once per
+    sample on the ``query_window(crop)`` window centred on the pick, and the n kernels are its
+    output rotated by the same nearest-neighbour map (``rotated_crops`` of the features): 1/n of
+    the query's images (1/16 of its pixels at 36 bins). The FCN is not rotation-equivariant, so
+    this is a different model, trained as such."""
 
     def __init__(self, n_rotations: int = 36, crop_size: int = 64, out_channels: int = 3,
-                 widths: tuple[int, ...] = PAPER_WIDTHS, correlation: str = "fft"):
+                 widths: tuple[int, ...] = PAPER_WIDTHS, correlation: str = "fft", query: str = "crops"):
         super().__init__()
         if correlation not in CORRELATIONS:
             raise ValueError(f"correlation: expected one of {sorted(CORRELATIONS)}, got {correlation!r}")
+        if query not in TRANSPORT_QUERIES:
+            raise ValueError(f"transport query: expected one of {TRANSPORT_QUERIES}, got {query!r}")
         self.n_rotations = n_rotations
         self.crop_size = crop_size
         self.pad = crop_size // 2
         self.correlation = correlation
+        self.query_mode = query
         self.key = ResNet43_8s(6, out_channels, widths)
         self.query = ResNet43_8s(6, out_channels, widths)
+
+    def query_kernels(self, raw: Tensor, x: Tensor, p0: Tensor, query: nn.Module, bins: Tensor | None = None) -> Tensor:
+        """Kernels (B, m, d, crop+1, crop+1) of ``query`` for the pick ``p0`` (B, 2): all n bins,
+        or with ``bins`` (B, m) only those. ``x`` is ``raw`` padded by ``pad`` and normalised."""
+        c = self.crop_size
+        if self.query_mode == "crops":
+            crops = rotated_crops(x, p0, self.n_rotations, c, self.pad, bins)  # (B, m, 6, c, c)
+            B, m = crops.shape[:2]
+            q = query(crops.reshape(B * m, *crops.shape[2:]))
+            q = q.view(B, m, *q.shape[1:])
+        else:
+            side = query_window(c)
+            extra = side // 2 - self.pad  # the window's top-left corner is the pick in this padding
+            big = pad_and_normalize(raw, self.pad + extra, self.pad + extra)
+            win = torch.stack([big[b, :, int(p0[b, 0]):int(p0[b, 0]) + side, int(p0[b, 1]):int(p0[b, 1]) + side]
+                               for b in range(raw.shape[0])])  # (B, 6, side, side), centred on the pick
+            feats = query(win)  # (B, d, side, side)
+            centre = torch.full_like(p0, side // 2 - self.pad)  # rotated_crops' pivot = centre + pad
+            q = rotated_crops(feats, centre, self.n_rotations, c, self.pad, bins)  # (B, m, d, c, c)
+        return F.pad(q, (0, 1, 0, 1))
 
     def features(self, raw: Tensor, p0: Tensor) -> tuple[Tensor, Tensor]:
         """-> key features (B, d, H+2pad, W+2pad) and kernels (B, n, d, crop+1, crop+1)."""
         x = pad_and_normalize(raw, self.pad, self.pad)
-        crops = rotated_crops(x, p0, self.n_rotations, self.crop_size, self.pad)
-        B, n = crops.shape[:2]
-        q = self.query(crops.reshape(B * n, *crops.shape[2:]))
-        q = F.pad(q, (0, 1, 0, 1)).view(B, n, q.shape[1], self.crop_size + 1, self.crop_size + 1)
-        return self.key(x), q
+        return self.key(x), self.query_kernels(raw, x, p0, self.query)
 
     def logits(self, key: Tensor, kernel: Tensor, correlation: str | None = None) -> Tensor:
         """Place logits (B, n, H, W) from ``features``' key and kernels."""
@@ -370,11 +443,13 @@ class TransportSE3(Transport):
 
     def __init__(self, n_rotations: int = 36, crop_size: int = 64, logit_channels: int = 3, channels: int = 24,
                  widths: tuple[int, ...] = PAPER_WIDTHS, correlation: str = "fft", window: int = 7,
-                 rot_window: int = 1, mlp_width: int = 32, separate: bool = True, values: str = "summed"):
+                 rot_window: int = 1, mlp_width: int = 32, separate: bool = True, values: str = "summed",
+                 query: str = "crops"):
         if logit_channels > channels or channels % 3:
             raise ValueError(f"TransportSE3: need channels divisible by 3 and >= logit_channels, got "
                              f"{channels} / {logit_channels}")
-        super().__init__(n_rotations, crop_size, logit_channels if separate else channels, widths, correlation)
+        super().__init__(n_rotations, crop_size, logit_channels if separate else channels, widths, correlation,
+                         query)
         self.separate = separate
         if separate:
             self.rpz_key = ResNet43_8s(6, channels, widths)
@@ -413,11 +488,7 @@ class TransportSE3(Transport):
             B, n, C, kh, kw = kernel.shape
             return key, torch.gather(kernel, 1, ks.view(B, -1, 1, 1, 1).expand(-1, -1, C, kh, kw))
         x = pad_and_normalize(raw, self.pad, self.pad)
-        crops = rotated_crops(x, p0, self.n_rotations, self.crop_size, self.pad, bins=ks)  # (B, m, C, c, c)
-        B, m, C, ch, cw = crops.shape
-        q = self.rpz_query(crops.reshape(B * m, C, ch, cw))
-        q = F.pad(q, (0, 1, 0, 1)).view(B, m, q.shape[1], ch + 1, cw + 1)
-        return self.rpz_key(x), q
+        return self.rpz_key(x), self.query_kernels(raw, x, p0, self.rpz_query, bins=ks)
 
     def regress(self, raw: Tensor, p0: Tensor, p1: Tensor, bins: Tensor, features: tuple[Tensor, Tensor] | None = None,
                 correlation: str | None = None) -> tuple[dict[str, Tensor], Tensor]:
