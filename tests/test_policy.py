@@ -417,7 +417,11 @@ def test_inference_layout_matches_training_layout():
     assert (y_inf - y_grad.detach()).abs().max() <= 1e-5 * y_grad.abs().max().clamp_min(1e-6)
 
 
-def test_bfloat16_inference_runs_the_fcns_in_bfloat16():
+def test_bfloat16_inference_runs_the_fcns_in_bfloat16(monkeypatch):
+    from lerobot_transporter.policy import precision
+
+    # as on a CPU with native bfloat16 (AMX); tests/test_policy_speedups.py covers the fallback
+    monkeypatch.setattr(precision, "cpu_bf16_capability", lambda: (True, "AMX-BF16"))
     with pytest.raises(ValueError, match="inference_dtype"):
         tiny_config(inference_dtype="float16")
     cfg = tiny_config(inference_dtype="bfloat16")

@@ -399,9 +399,12 @@ def test_fft_and_reference_agree_in_se3_policy():
         assert (ref[dof] - fft[dof]).abs().max() <= 1e-4 * ref[dof].abs().max().clamp_min(1.0)
 
 
-def test_bfloat16_inference_with_the_separate_regression_networks():
-    """inference_dtype="bfloat16" runs the regression FCNs in bfloat16 too; the correlations
-    and MLPs stay float32, and the pose is a finite 6DoF one."""
+def test_bfloat16_inference_with_the_separate_regression_networks(monkeypatch):
+    """inference_dtype="bfloat16" runs the regression FCNs in bfloat16 too (where bfloat16 is
+    native, as set here); the correlations and MLPs stay float32, and the pose is a finite 6DoF one."""
+    from lerobot_transporter.policy import precision
+
+    monkeypatch.setattr(precision, "cpu_bf16_capability", lambda: (True, "AMX-BF16"))
     cfg = tiny_config(inference_dtype="bfloat16")
     torch.manual_seed(0)
     policy = TransporterPolicy(cfg).eval()

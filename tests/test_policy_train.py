@@ -4,6 +4,7 @@ then reload of its checkpoint with ``TransporterPolicy.from_pretrained``."""
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -18,7 +19,7 @@ POLICY_ARGS = ["--policy.type=transporter", "--policy.pixel_size=0.0125", "--pol
                "--policy.n_rotations=12", "--policy.width_divisor=16", "--policy.device=cpu"]
 
 
-def _make_dataset(root):
+def _make_dataset(root, H=H, W=W):
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -69,6 +70,35 @@ def test_lerobot_train_smoke_and_reload(tmp_path):
     assert policy.config.input_features["observation.heightmap"].shape == (1, H, W)
     batch = {"observation.images.color": torch.rand(1, 3, H, W), "observation.heightmap": torch.rand(1, H, W) * 30}
     assert policy.select_action(batch).shape == (1, 14)
+
+
+def test_lerobot_train_and_eval_with_use_amp(tmp_path):
+    """LeRobot's ``--policy.use_amp=true`` (an autocast around training and the eval loop,
+    bfloat16 on CPU) works with this policy in lerobot-train and lerobot-eval; on a CPU without
+    native bfloat16 the policy runs float32 and says so (policy/precision.py)."""
+    import pytest
+
+    pytest.importorskip("pybullet")
+    root = tmp_path / "data"
+    _make_dataset(root, 320, 160)  # the env's map size, so lerobot-eval can run the checkpoint
+    out = tmp_path / "train"
+    env = dict(os.environ, HF_HUB_OFFLINE="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    small = ["--policy.type=transporter", "--policy.crop_size=16", "--policy.n_rotations=12",
+             "--policy.width_divisor=16", "--policy.device=cpu", "--policy.use_amp=true"]
+    cmd = [sys.executable, "-m", "lerobot.scripts.lerobot_train", "--dataset.repo_id=local/transporter_tiny",
+           f"--dataset.root={root}", *small, "--num_workers=0", "--steps=2", "--batch_size=2",
+           "--env_eval_freq=0", "--save_freq=2", "--log_freq=1", "--wandb.enable=false", f"--output_dir={out}"]
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-5000:]
+    ckpt = out / "checkpoints" / "last" / "pretrained_model"
+    cmd = [sys.executable, "-m", "lerobot.scripts.lerobot_eval", f"--policy.path={ckpt}", "--policy.use_amp=true",
+           "--env.type=ravens", "--env.task=block-insertion", "--env.heightmap_source=orthographic",
+           "--eval.n_episodes=1", "--eval.batch_size=1", "--eval.use_async_envs=false", "--policy.device=cpu",
+           f"--output_dir={tmp_path / 'eval'}"]
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-5000:]
+    info = json.loads((tmp_path / "eval" / "eval_info.json").read_text())
+    assert 0.0 <= info["overall"]["avg_sum_reward"] <= 1.0
 
 
 # A stand-in for the Hub: huggingface_hub.HfApi's two calls that LeRobot's push uses
