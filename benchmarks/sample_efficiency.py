@@ -47,6 +47,9 @@ PAPER = {
     "block-insertion-sixdof": (38.0, 76.0, 84.0, 91.0),
 }
 DEMO_COUNTS = (1, 10, 100, 1000)
+#: (attention_padding, transport_query) of the paper's model and of the fast variant (--fast).
+PAPER_POLICY = ("square", "crops")
+FAST_POLICY = ("none", "features")
 BIN = Path(sys.executable).parent
 
 
@@ -148,13 +151,14 @@ def _se3_lr(task: str, args) -> float | None:
 
 def _run_dir(args, task: str, n: int) -> Path:
     """``workdir/task/n<demos>``; an SE(3) run with non-default head settings gets its own
-    ``n<demos>[_shared][_tilt-yaw][_per-channel][_se3lr<lr>][_rot<deg>][_<tag>]`` so the variants
+    ``n<demos>[_shared][_tilt-yaw][_per-channel][_se3lr<lr>][_rot<deg>][_fast][_<tag>]`` so the variants
     can sit side by side."""
     suffix = ("_shared" if _networks(task, args) == "shared" else "") + (
         "_tilt-yaw" if _tilt_frame(task, args) == "yaw" else "") + (
         "_per-channel" if _values(task, args) == "per_channel" else "") + (
         f"_se3lr{args.se3_lr:g}" if _se3_lr(task, args) is not None else "") + (
         f"_rot{args.aug_rotation_std_deg:g}" if args.aug_rotation_std_deg is not None else "") + (
+        "_fast" if args.fast else "") + (
         f"_{args.tag}" if args.tag else "")
     return args.workdir / task / f"n{n}{suffix}"
 
@@ -166,7 +170,8 @@ def _eval_suffix(args) -> str:
 
 def _row_key(r: dict) -> tuple:
     return (r["task"], r["demos"], r.get("steps"), r.get("tilt_frame"), r.get("networks"), r.get("values"),
-            r.get("se3_lr"), r.get("tag"), r.get("test_time_rotations"), r.get("aug_rotation_std_deg"))
+            r.get("se3_lr"), r.get("tag"), r.get("test_time_rotations"), r.get("aug_rotation_std_deg"),
+            r.get("variant"))
 
 
 def _default_aug_rotation_std_deg() -> float:
@@ -188,7 +193,10 @@ def _same_run(cfg: dict, task: str, n: int, args) -> bool:
     # runs made before the benchmark passed it trained at the policy's default (60 deg)
     default_rot = _default_aug_rotation_std_deg()
     rot = default_rot if args.aug_rotation_std_deg is None else args.aug_rotation_std_deg
-    return (cfg.get("batch_size") == args.batch_size and pol.get("lr") == args.lr
+    # runs made before the fast variant existed are the paper model's
+    same_model = ((pol.get("attention_padding", "square"), pol.get("transport_query", "crops"))
+                  == (FAST_POLICY if args.fast else PAPER_POLICY))
+    return (same_model and cfg.get("batch_size") == args.batch_size and pol.get("lr") == args.lr
             and pol.get("aug_rotation_std_deg", default_rot) == rot
             and pol.get("width_divisor") == args.width_divisor and cfg.get("dataset", {}).get("episodes") == list(range(n))
             and pol.get("place_head") == _place_head(task) and same_frame)
@@ -235,6 +243,8 @@ def train(task: str, n: int, demo_root: Path, run_dir: Path, args, save_every: i
              *se3_flags, f"--policy.width_divisor={args.width_divisor}",
              *([f"--policy.aug_rotation_std_deg={args.aug_rotation_std_deg}"]
                if args.aug_rotation_std_deg is not None else []),
+             *([f"--policy.attention_padding={FAST_POLICY[0]}", f"--policy.transport_query={FAST_POLICY[1]}"]
+               if args.fast else []),
              f"--policy.lr={args.lr}", f"--policy.device={args.device}", f"--dataset.repo_id=local/ravens_{task}",
              f"--dataset.root={demo_root}", f"--dataset.episodes={episodes}", f"--steps={args.steps}",
              f"--batch_size={args.batch_size}", f"--save_freq={save_every}", "--env_eval_freq=0", "--num_workers=0",
@@ -258,6 +268,7 @@ def write_table(results: list[dict], args, argv, eval_steps) -> None:
                 + (f"augmentation rotation std {args.aug_rotation_std_deg:g} deg, "
                    if args.aug_rotation_std_deg is not None else "")
                 + (f"{args.test_time_rotations} test-time rotations, " if args.test_time_rotations > 1 else "")
+                + ("the fast variant (attention_padding=none, transport_query=features), " if args.fast else "")
                 + f"{args.heightmap_source} heightmaps, checkpoints {eval_steps} validated on {args.val_episodes} "
                 f"episodes (seeds {args.val_seed}+), best tested on {args.test_episodes} episodes (seeds 1000+), "
                 f"device {args.device}")
@@ -290,6 +301,8 @@ def write_table(results: list[dict], args, argv, eval_steps) -> None:
             variant.append(f"lr {r['lr']:g}, regression lr {r['se3_lr']:g}")
         if r.get("aug_rotation_std_deg") is not None:
             variant.append(f"augmentation rotation std {r['aug_rotation_std_deg']:g} deg")
+        if r.get("variant") == "fast":
+            variant.append("fast variant")
         if r.get("tag"):
             variant.append(r["tag"])
         if r.get("test_time_rotations"):
@@ -352,6 +365,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="the policy's aug_rotation_std_deg: standard deviation of the training augmentation's "
                          "rotation [deg] (default: the policy's, 60 as in the paper; 180 is close to uniform "
                          "over all orientations)")
+    ap.add_argument("--fast", action="store_true",
+                    help="train the fast variant (policy attention_padding=none, transport_query=features: the "
+                         "pick FCN on the unpadded image, the query FCN once per pick with its features rotated "
+                         "into the bins) instead of the paper's model; own run directories (_fast) and rows")
     ap.add_argument("--tag", default="", help="name suffix for this variant's run directories and table rows "
                     "(e.g. lr1e-4), so it sits beside the runs of other settings")
     ap.add_argument("--test-time-rotations", type=int, default=1,
@@ -407,6 +424,8 @@ def main(argv=None) -> None:
                    "test": test, "train_s": train_s, "checkpoint": str(ckpt)}
             if args.tag:
                 row["tag"] = args.tag
+            if args.fast:
+                row["variant"] = "fast"
             if args.aug_rotation_std_deg is not None:
                 row["aug_rotation_std_deg"] = args.aug_rotation_std_deg
             if args.test_time_rotations > 1:
