@@ -18,6 +18,7 @@ can be compared.
 
 ``--impls`` names a correlation ("fft", "grouped", "reference"), optionally with options:
 ``-fast`` (the fast variant: ``attention_padding=none``, ``transport_query=features``),
+``-ckpt`` (``activation_checkpointing=true``: less memory, recomputed forwards),
 ``-bf16`` for ``inference_dtype=bfloat16`` and ``-ttr<K>`` for ``test_time_rotations=K``
 (both ``select_action`` only; training always runs float32, one view), e.g. ``fft-bf16-ttr6``.
 ``--reference-batch-sizes`` limits the slow reference's training steps to those batch sizes
@@ -38,7 +39,7 @@ import sys
 import time
 from pathlib import Path
 
-OPTIONS = ("fast", "bf16")
+OPTIONS = ("fast", "bf16", "ckpt")
 
 
 def parse_impl(impl: str) -> dict:
@@ -47,12 +48,15 @@ def parse_impl(impl: str) -> dict:
     correlation, options = impl.split("-")[0], impl.split("-")[1:]
     unknown = [o for o in options if o not in OPTIONS and not (o.startswith("ttr") and o[3:].isdigit())]
     if unknown:
-        raise SystemExit(f"--impls: unknown option(s) {unknown} in {impl!r}; expected -fast, -bf16 and/or -ttr<K>")
+        raise SystemExit(f"--impls: unknown option(s) {unknown} in {impl!r}; expected -fast, -ckpt, -bf16 and/or "
+                         "-ttr<K>")
     kw = {"correlation": correlation}
     if "fast" in options:
         kw.update(attention_padding="none", transport_query="features")
     if "bf16" in options:
         kw["inference_dtype"] = "bfloat16"
+    if "ckpt" in options:
+        kw["activation_checkpointing"] = True
     views = next((int(o[3:]) for o in options if o.startswith("ttr")), 1)
     if views > 1:
         kw["test_time_rotations"] = views

@@ -291,3 +291,34 @@ def test_use_amp_autocast_is_switched_off_without_native_bfloat16(native, monkey
     assert seen == [expected, expected]
     assert torch.isfinite(loss) and a.dtype == torch.float32
     assert any("use_amp" in str(w.message) for w in caught) == (not native)
+
+
+def test_activation_checkpointing_gives_the_same_losses_and_gradients():
+    torch.manual_seed(0)
+    plain = TransporterPolicy(tiny_config()).train()
+    ckpt = TransporterPolicy(tiny_config(activation_checkpointing=True)).train()
+    ckpt.load_state_dict(plain.state_dict())
+    assert ckpt.transport.query.checkpoint and not plain.transport.query.checkpoint
+    batch = random_batch(plain.config, 3, seed=5)
+    la, lb = plain(batch)[0], ckpt(batch)[0]
+    assert la.item() == pytest.approx(lb.item(), rel=1e-6)
+    for g, r in zip(_grads(ckpt, lb), _grads(plain, la), strict=True):
+        assert (g - r).abs().max() <= 1e-5 * r.abs().max().clamp_min(1e-8)
+
+
+def test_activation_checkpointing_recomputes_in_chunks():
+    from lerobot_transporter.policy.networks import ResNet43_8s, scaled_widths
+
+    net = ResNet43_8s(6, 3, scaled_widths(16))
+    net.checkpoint = True
+    net.CHECKPOINT_PIXELS = 2 * 16 * 16  # two 16x16 images a chunk
+    calls = []
+    net.stem.register_forward_hook(lambda m, i, o: calls.append(i[0].shape[0]))
+    x = torch.rand(5, 6, 16, 16, requires_grad=True)
+    net(x).sum().backward()
+    # the forward, then the recomputation in the backward (last chunk first)
+    assert calls[:3] == [2, 2, 1] and sorted(calls[3:]) == [1, 2, 2]
+    with torch.no_grad():
+        calls.clear()
+        net(x)
+        assert calls == [5]

@@ -131,6 +131,11 @@ class TransporterConfig(PreTrainedConfig):
         aug_rotation_std_deg: standard deviation of the augmentation rotation [deg] (60, the
             paper's). Angles wrap, so 180 is close to uniform over all orientations (beyond the
             paper: a demo's scene is then seen at every orientation the test scenes take).
+        activation_checkpointing: keep only each FCN's input for the backward and recompute
+            its forward there, in chunks of at most 320 x 320 pixels (one pick input, one key
+            input or 25 query crops), so the stored activations no longer grow with the batch
+            and the 36 crops [-]. Same numbers; about a third more convolution time. False
+            (default): everything is stored, fastest (benchmarks/policy_speed.py shows both).
         lr: Adam learning rate [-] (paper 1e-4).
         adam_eps: Adam epsilon [-] (1e-7, TensorFlow's default used by Ravens).
         adam_fused: run Adam as torch's fused kernel (one pass over all parameters) where the
@@ -174,6 +179,7 @@ class TransporterConfig(PreTrainedConfig):
     # training
     augment: bool = True
     aug_rotation_std_deg: float = 60.0
+    activation_checkpointing: bool = False
     lr: float = 1e-4
     adam_eps: float = 1e-7
     adam_fused: bool = True

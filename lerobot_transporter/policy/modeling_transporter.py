@@ -31,7 +31,7 @@ from torch import Tensor
 from .configuration_transporter import ACTION_DIM, ACTION_KEY, TransporterConfig
 from .labels import (action_to_labels, image_transform_matrix, labels_to_action, perturb, se3_labels,
                      se3_labels_to_action, transform_pixels, transform_yaw, warp_nearest)
-from .networks import SE3_DOFS, Attention, Transport, TransportSE3, scaled_widths
+from .networks import SE3_DOFS, Attention, ResNet43_8s, Transport, TransportSE3, scaled_widths
 from .precision import fcn_dtype, guard_ambient_autocast
 
 
@@ -53,6 +53,9 @@ class TransporterPolicy(PreTrainedPolicy):
         else:
             self.transport = Transport(config.n_rotations, config.crop_size, config.transport_channels, widths,
                                        config.correlation, config.transport_query)
+        for module in self.modules():
+            if isinstance(module, ResNet43_8s):
+                module.checkpoint = config.activation_checkpointing
 
     # ---- LeRobot contract --------------------------------------------------------------
 

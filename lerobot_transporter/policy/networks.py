@@ -11,6 +11,7 @@ import math
 
 import torch
 import torch.nn.functional as F
+import torch.utils.checkpoint
 from torch import Tensor, nn
 
 from .labels import pad_and_normalize
@@ -68,8 +69,15 @@ class ResNet43_8s(nn.Module):
     ``widths`` (9 numbers, see ``PAPER_WIDTHS``) is only changed for tests and smoke runs.
     """
 
+    #: With ``checkpoint`` on, the pixel budget [px] of one recomputed chunk of images: a
+    #: 320 x 320 pick input, one 384 x 224 key input or 25 64 x 64 query crops.
+    CHECKPOINT_PIXELS = 320 * 320
+
     def __init__(self, in_channels: int, out_channels: int, widths: tuple[int, ...] = PAPER_WIDTHS):
         super().__init__()
+        #: Activation checkpointing in training: keep only the input, recompute the forward
+        #: during the backward in chunks of at most CHECKPOINT_PIXELS pixels (same numbers).
+        self.checkpoint = False
         if len(widths) != 9:
             raise ValueError(f"ResNet43_8s widths: expected 9 numbers, got {widths}")
         w = list(widths)
@@ -89,6 +97,13 @@ class ResNet43_8s(nn.Module):
         return F.interpolate(x, scale_factor=2, mode="bilinear", align_corners=False)
 
     def forward(self, x: Tensor) -> Tensor:
+        if self.checkpoint and torch.is_grad_enabled():
+            per_chunk = max(1, self.CHECKPOINT_PIXELS // (x.shape[-2] * x.shape[-1]))
+            return torch.cat([torch.utils.checkpoint.checkpoint(self._forward, c, use_reentrant=False)
+                              for c in x.split(per_chunk)])
+        return self._forward(x)
+
+    def _forward(self, x: Tensor) -> Tensor:
         # Without autograd (inference) the convolutions run channels-last: oneDNN's NHWC
         # kernels are 1.5x faster in float32 and several times faster in bfloat16 on this
         # CPU class (benchmarks/results/policy_speed.md); the numbers are the same up to float
