@@ -14,23 +14,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from lerobot_transporter.envs import TASKS
+from lerobot_transporter.envs import TASK_SHORT_NAMES, TASKS
 
 #: Config name of each task (short names as in the paper's figures).
-CONFIG_NAMES = {
-    "align-box-corner": "align_box_corner",
-    "assembling-kits": "kitting",
-    "block-insertion": "block_insertion",
-    "block-insertion-sixdof": "block_insertion_sixdof",
-    "block-insertion-translation": "block_insertion_translation",
-    "manipulating-rope": "rope",
-    "packing-boxes": "packing",
-    "palletizing-boxes": "palletizing",
-    "place-red-in-green": "place_red_in_green",
-    "stack-block-pyramid": "stack_block_pyramid",
-    "sweeping-piles": "sweeping",
-    "towers-of-hanoi": "towers_of_hanoi",
-}
+CONFIG_NAMES = TASK_SHORT_NAMES
 
 
 def config_for(task: str) -> dict:

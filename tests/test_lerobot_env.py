@@ -84,3 +84,32 @@ def test_lerobot_factory_builds_async_vector_env():
         assert _oracle_rollout(vec).all()
     finally:
         vec.close()
+
+
+def test_per_task_env_presets_parse_like_their_configs():
+    """`--env.type=ravens_kitting` is `--env.type=ravens --env.task=assembling-kits`; one preset per
+    task, named like configs/ravens_<name>.json; a conflicting --env.task is refused by name."""
+    from dataclasses import dataclass
+    from pathlib import Path
+
+    import draccus
+
+    from lerobot.envs.configs import EnvConfig
+    from lerobot_transporter.envs import TASKS
+    from lerobot_transporter.envs.configuration_ravens import TASK_ENV_TYPES, RavensEnvConfig
+
+    @dataclass
+    class Cli:
+        env: EnvConfig
+
+    assert set(TASK_ENV_TYPES) == set(TASKS)
+    configs = Path(__file__).resolve().parent.parent / "configs"
+    for task, type_name in TASK_ENV_TYPES.items():
+        assert (configs / f"{type_name}.json").is_file(), type_name
+        assert type_name in EnvConfig.get_known_choices()
+    cfg = draccus.parse(Cli, args=["--env.type=ravens_kitting", "--env.heightmap_source=orthographic"]).env
+    assert isinstance(cfg, RavensEnvConfig) and cfg.type == "ravens_kitting"
+    assert cfg.task == "assembling-kits" and cfg.gym_id == "ravens/assembling-kits"
+    assert cfg.heightmap_source == "orthographic" and cfg.gym_kwargs["mode"] == "test"
+    with pytest.raises(ValueError, match=r"ravens_kitting.*'assembling-kits'.*ravens_block_insertion"):
+        make_env_config("ravens_kitting", task="block-insertion")

@@ -20,6 +20,24 @@ GYM_NAMESPACE = "ravens"
 ENTRY_POINT = "lerobot_transporter.viz.wrapper:make_ravens_env"
 
 
+#: Short name of each task, as in the paper's figures: its ready lerobot-train config is
+#: ``configs/ravens_<name>.json`` and its LeRobot env preset ``--env.type=ravens_<name>``.
+TASK_SHORT_NAMES = {
+    "align-box-corner": "align_box_corner",
+    "assembling-kits": "kitting",
+    "block-insertion": "block_insertion",
+    "block-insertion-sixdof": "block_insertion_sixdof",
+    "block-insertion-translation": "block_insertion_translation",
+    "manipulating-rope": "rope",
+    "packing-boxes": "packing",
+    "palletizing-boxes": "palletizing",
+    "place-red-in-green": "place_red_in_green",
+    "stack-block-pyramid": "stack_block_pyramid",
+    "sweeping-piles": "sweeping",
+    "towers-of-hanoi": "towers_of_hanoi",
+}
+
+
 def gym_id(task: str) -> str:
     """The gymnasium id of a task: ``ravens/<task>``."""
     return f"{GYM_NAMESPACE}/{task}"
@@ -36,4 +54,4 @@ def register_envs() -> None:
 
 register_envs()
 
-__all__ = ["TASKS", "get_task_class", "gym_id", "register_envs", "GYM_NAMESPACE"]
+__all__ = ["TASKS", "TASK_SHORT_NAMES", "get_task_class", "gym_id", "register_envs", "GYM_NAMESPACE"]

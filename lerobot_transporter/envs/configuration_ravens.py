@@ -1,4 +1,6 @@
-"""LeRobot env config ``ravens``: ``--env.type=ravens --env.task=<task>``.
+"""LeRobot env config ``ravens``: ``--env.type=ravens --env.task=<task>``, and one preset per
+task named like its ready config: ``--env.type=ravens_kitting`` is ``--env.type=ravens
+--env.task=assembling-kits`` (``TASK_ENV_TYPES``).
 
 Importing this module registers the env type with LeRobot (it imports lerobot, hence torch;
 the plugin package ``lerobot_policy_transporter`` imports it at discovery time).
@@ -12,7 +14,7 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 
 from .. import schema
-from . import GYM_NAMESPACE, TASKS, get_task_class, gym_id, register_envs
+from . import GYM_NAMESPACE, TASK_SHORT_NAMES, TASKS, get_task_class, gym_id, register_envs
 from .gym_env import HEIGHTMAP_SOURCES, RENDER_FPS
 
 
@@ -94,4 +96,33 @@ class RavensEnvConfig(EnvConfig):
         }
 
 
-__all__ = ["RavensEnvConfig", "GYM_NAMESPACE"]
+#: LeRobot env type of each task's preset: ``ravens_<short name>`` (``TASK_SHORT_NAMES``), the
+#: name of its config file in configs/.
+TASK_ENV_TYPES = {task: f"ravens_{name}" for task, name in TASK_SHORT_NAMES.items()}
+
+
+def _preset(preset_task: str, type_name: str) -> type[RavensEnvConfig]:
+    """``RavensEnvConfig`` with the task fixed to ``preset_task``, registered as LeRobot env type
+    ``type_name``."""
+
+    @dataclass
+    class Preset(RavensEnvConfig):
+        task: str | None = preset_task
+
+        def __post_init__(self):
+            if self.task != preset_task:
+                other = TASK_ENV_TYPES.get(self.task)
+                raise ValueError(f"env.task: --env.type={type_name} is the {preset_task!r} task, got {self.task!r}; "
+                                 f"for another task use " + (f"--env.type={other}" if other else
+                                                             "--env.type=ravens --env.task=<task>"))
+            super().__post_init__()
+
+    Preset.__name__ = Preset.__qualname__ = "Ravens" + "".join(w.title() for w in type_name.split("_")[1:]) + "EnvConfig"
+    Preset.__doc__ = (f"The ``ravens`` env preset to the {preset_task} task: ``--env.type={type_name}`` is "
+                      f"``--env.type=ravens --env.task={preset_task}``; every other field as ``RavensEnvConfig``.")
+    return EnvConfig.register_subclass(type_name)(Preset)
+
+
+TASK_ENV_CONFIGS = {task: _preset(task, name) for task, name in TASK_ENV_TYPES.items()}
+
+__all__ = ["RavensEnvConfig", "GYM_NAMESPACE", "TASK_ENV_TYPES", "TASK_ENV_CONFIGS"]
