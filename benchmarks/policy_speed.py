@@ -249,7 +249,8 @@ def render(results: list[dict], args, argv=None) -> str:
              "|---|---|---|---|---|---|---|---|---|" + ("---|" if gpu else "")]
     for r in results:
         ref = base.get(key(r))
-        ratio = f"{ref / r['seconds']:.2f}x" if ref and not (compare and r["tree"] == "before") else "-"
+        shown = ref and r["impl"] != "unit" and not (compare and r["tree"] == "before")
+        ratio = f"{ref / r['seconds']:.2f}x" if shown else "-"
         u = unit.get((r["tree"], r["what"]))
         units = "1.00" if r["impl"] == "unit" else (f"{r['seconds'] / u:.2f}" if u else "-")
         name = "ResNet43_8s unit" if r["impl"] == "unit" else r["impl"]
