@@ -322,3 +322,18 @@ def test_activation_checkpointing_recomputes_in_chunks():
         calls.clear()
         net(x)
         assert calls == [5]
+
+
+def test_flush_denormal_is_switched_on_by_the_policy():
+    tiny = torch.tensor([1e-40])  # a subnormal float32
+    try:
+        torch.set_flush_denormal(False)
+        assert tiny * 1.0 != 0
+        TransporterPolicy(tiny_config(flush_denormal=False))
+        assert torch.tensor([1e-40]) * 1.0 != 0
+        TransporterPolicy(tiny_config())
+        if not torch.set_flush_denormal(True):
+            pytest.skip("this CPU has no flush-to-zero mode")
+        assert torch.tensor([1e-40]) * 1.0 == 0
+    finally:
+        torch.set_flush_denormal(True)

@@ -59,6 +59,12 @@ class TransporterConfig(PreTrainedConfig):
             ``ravens/models/transport.py``; 1/16 of the query's pixels at 36 bins). With
             place_head="se3" it applies to the regression's query as well. A different model
             from the paper's, trained as such; the fast variant's other half.
+        flush_denormal: flush subnormal floats to zero on the CPU (``torch.set_flush_denormal``,
+            x86 FTZ/DAZ: a process-wide setting, switched on when the policy is built and at
+            each forward) [-]. Values below 1.2e-38 become 0; numbers above are untouched.
+            True (default): the paper model's backward produces subnormals that this CPU class
+            handles about 100x slower than normal floats, and a paper-size training step runs
+            3.3x faster without them (docs/benchmarks/policy_speed.md).
         inference_dtype: precision of the FCNs in ``select_action``: "float32" (default),
             "bfloat16" or "auto" (bfloat16 where the hardware has it natively, else float32).
             bfloat16 (autocast; the correlations stay float32) is 2-3x faster on CUDA and on
@@ -160,6 +166,7 @@ class TransporterConfig(PreTrainedConfig):
     correlation: str = "fft"
     attention_padding: str = "square"
     transport_query: str = "crops"
+    flush_denormal: bool = True
     inference_dtype: str = "float32"
     test_time_rotations: int = 1
 

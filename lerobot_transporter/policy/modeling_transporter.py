@@ -56,6 +56,13 @@ class TransporterPolicy(PreTrainedPolicy):
         for module in self.modules():
             if isinstance(module, ResNet43_8s):
                 module.checkpoint = config.activation_checkpointing
+        self._flush_denormal()
+
+    def _flush_denormal(self) -> None:
+        """``config.flush_denormal``: subnormal floats flushed to zero on the CPU (process-wide;
+        a no-op where the CPU has no such mode)."""
+        if self.config.flush_denormal:
+            torch.set_flush_denormal(True)
 
     # ---- LeRobot contract --------------------------------------------------------------
 
@@ -169,6 +176,7 @@ class TransporterPolicy(PreTrainedPolicy):
         """Training loss and info. Under LeRobot's ``use_amp`` (a bfloat16 autocast on CPU) on a
         device without native bfloat16 the autocast is switched off, with a warning
         (``precision.guard_ambient_autocast``): emulated bfloat16 is far slower than float32."""
+        self._flush_denormal()
         with guard_ambient_autocast(self.attention.net.stem.weight.device):
             if self.config.place_head == "se3":
                 return self._forward_se3(batch, reduction)
@@ -266,6 +274,7 @@ class TransporterPolicy(PreTrainedPolicy):
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
         """(B, 1, 14): argmax pick pixel, argmax place pixel + bin -> two world poses (with
         ``test_time_rotations`` > 1, the argmaxes of the view-averaged distributions)."""
+        self._flush_denormal()
         raw, height = self.inputs(batch)
         _, p0 = self.pick_distribution(raw)
         _, p1, rot, features = self.place_distribution(raw, p0)
