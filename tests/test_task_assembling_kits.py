@@ -121,3 +121,22 @@ def test_same_seed_same_scene_and_test_mode_uses_test_shapes():
         env.close()
     np.testing.assert_array_equal(states[0][0], states[1][0])
     np.testing.assert_array_equal(states[0][1], states[1][1])
+
+
+def test_oracle_renders_the_scene_once_per_decision(monkeypatch):
+    """The pick is redrawn until the suction cup covers the object; the scene does not move
+    meanwhile, so one top-down render serves every try (it was two renders a try)."""
+    import gymnasium as gym
+
+    from lerobot_transporter.envs import gym_env, gym_id
+
+    env = gym.make(gym_id("assembling-kits"), heightmap_source="orthographic")
+    try:
+        env.reset(seed=0)
+        calls = []
+        real = gym_env.RavensEnv.render_oracle
+        monkeypatch.setattr(gym_env.RavensEnv, "render_oracle", lambda self: calls.append(1) or real(self))
+        assert env.unwrapped.oracle_action() is not None
+        assert len(calls) == 1
+    finally:
+        env.close()

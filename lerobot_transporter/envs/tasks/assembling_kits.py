@@ -129,11 +129,12 @@ class AssemblingKits(Task):
         from .base import TASK_BOUNDS
 
         poses = None
+        scene = _RenderedOnce(env)  # nothing moves while the oracle redraws: one render, not two a try
         for _ in range(PICK_TRIES):
-            poses = super().oracle_poses(env)
+            poses = super().oracle_poses(scene)
             if poses is None:
                 return None
-            _, _, seg = env.render_oracle()
+            _, _, seg = scene.render_oracle()
             row, col = xyz_to_pix(poses[0].position, TASK_BOUNDS)
             body = int(seg[row, col])
             r = int(np.ceil(CUP_RADIUS / PIXEL_SIZE))
@@ -153,6 +154,21 @@ class AssemblingKits(Task):
         yaw = g.yaw_from_quat(env.world.get_pose(body)[1])
         folded = fold_yaw_towards(yaw, g.yaw_from_quat(target_pose[1]), symmetry)
         return super().place_pose_for(env, body, pick_pose, (target_pose[0], g.quat_from_yaw(folded)))
+
+
+class _RenderedOnce:
+    """``env`` whose ``render_oracle()`` answers from one render made on creation (everything
+    else is ``env``'s): for oracle code that looks at a scene it does not change."""
+
+    def __init__(self, env):
+        self._env = env
+        self._maps = env.render_oracle()
+
+    def render_oracle(self):
+        return self._maps
+
+    def __getattr__(self, name):
+        return getattr(self._env, name)
 
 
 __all__ = ["AssemblingKits", "fold_yaw_towards"]
