@@ -50,6 +50,24 @@ DEMO_COUNTS = (1, 10, 100, 1000)
 #: (attention_padding, transport_query) of the paper's model and of the fast variant (--fast).
 PAPER_POLICY = ("square", "crops")
 FAST_POLICY = ("none", "features")
+
+
+def _model(args) -> tuple[str, str]:
+    """This invocation's (attention_padding, transport_query): --fast sets both, --attention-padding
+    and --transport-query one each (the fast variant's halves, for ablations)."""
+    if args.fast:
+        return FAST_POLICY
+    return (args.attention_padding or PAPER_POLICY[0], args.transport_query or PAPER_POLICY[1])
+
+
+def _variant(args) -> str | None:
+    """Row/run name of a non-paper model: "fast", "attention-none" or "query-features" (None: the paper's)."""
+    model = _model(args)
+    if model == PAPER_POLICY:
+        return None
+    if model == FAST_POLICY:
+        return "fast"
+    return "attention-none" if model[0] != PAPER_POLICY[0] else "query-features"
 BIN = Path(sys.executable).parent
 
 
@@ -158,7 +176,7 @@ def _run_dir(args, task: str, n: int) -> Path:
         "_per-channel" if _values(task, args) == "per_channel" else "") + (
         f"_se3lr{args.se3_lr:g}" if _se3_lr(task, args) is not None else "") + (
         f"_rot{args.aug_rotation_std_deg:g}" if args.aug_rotation_std_deg is not None else "") + (
-        "_fast" if args.fast else "") + (
+        f"_{_variant(args)}" if _variant(args) else "") + (
         f"_{args.tag}" if args.tag else "")
     return args.workdir / task / f"n{n}{suffix}"
 
@@ -195,7 +213,7 @@ def _same_run(cfg: dict, task: str, n: int, args) -> bool:
     rot = default_rot if args.aug_rotation_std_deg is None else args.aug_rotation_std_deg
     # runs made before the fast variant existed are the paper model's
     same_model = ((pol.get("attention_padding", "square"), pol.get("transport_query", "crops"))
-                  == (FAST_POLICY if args.fast else PAPER_POLICY))
+                  == _model(args))
     return (same_model and cfg.get("batch_size") == args.batch_size and pol.get("lr") == args.lr
             and pol.get("aug_rotation_std_deg", default_rot) == rot
             and pol.get("width_divisor") == args.width_divisor and cfg.get("dataset", {}).get("episodes") == list(range(n))
@@ -243,8 +261,8 @@ def train(task: str, n: int, demo_root: Path, run_dir: Path, args, save_every: i
              *se3_flags, f"--policy.width_divisor={args.width_divisor}",
              *([f"--policy.aug_rotation_std_deg={args.aug_rotation_std_deg}"]
                if args.aug_rotation_std_deg is not None else []),
-             *([f"--policy.attention_padding={FAST_POLICY[0]}", f"--policy.transport_query={FAST_POLICY[1]}"]
-               if args.fast else []),
+             *([f"--policy.attention_padding={_model(args)[0]}", f"--policy.transport_query={_model(args)[1]}"]
+               if _variant(args) else []),
              f"--policy.lr={args.lr}", f"--policy.device={args.device}", f"--dataset.repo_id=local/ravens_{task}",
              f"--dataset.root={demo_root}", f"--dataset.episodes={episodes}", f"--steps={args.steps}",
              f"--batch_size={args.batch_size}", f"--save_freq={save_every}", "--env_eval_freq=0", "--num_workers=0",
@@ -268,7 +286,7 @@ def write_table(results: list[dict], args, argv, eval_steps) -> None:
                 + (f"augmentation rotation std {args.aug_rotation_std_deg:g} deg, "
                    if args.aug_rotation_std_deg is not None else "")
                 + (f"{args.test_time_rotations} test-time rotations, " if args.test_time_rotations > 1 else "")
-                + ("the fast variant (attention_padding=none, transport_query=features), " if args.fast else "")
+                + (f"attention_padding={_model(args)[0]}, transport_query={_model(args)[1]}, " if _variant(args) else "")
                 + f"{args.heightmap_source} heightmaps, checkpoints {eval_steps} validated on {args.val_episodes} "
                 f"episodes (seeds {args.val_seed}+), best tested on {args.test_episodes} episodes (seeds 1000+), "
                 f"device {args.device}")
@@ -301,8 +319,8 @@ def write_table(results: list[dict], args, argv, eval_steps) -> None:
             variant.append(f"lr {r['lr']:g}, regression lr {r['se3_lr']:g}")
         if r.get("aug_rotation_std_deg") is not None:
             variant.append(f"augmentation rotation std {r['aug_rotation_std_deg']:g} deg")
-        if r.get("variant") == "fast":
-            variant.append("fast variant")
+        if r.get("variant"):
+            variant.append({"fast": "fast variant"}.get(r["variant"], r["variant"]))
         if r.get("tag"):
             variant.append(r["tag"])
         if r.get("test_time_rotations"):
@@ -369,6 +387,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="train the fast variant (policy attention_padding=none, transport_query=features: the "
                          "pick FCN on the unpadded image, the query FCN once per pick with its features rotated "
                          "into the bins) instead of the paper's model; own run directories (_fast) and rows")
+    ap.add_argument("--attention-padding", choices=["square", "none"], default=None,
+                    help="policy attention_padding alone (one half of --fast; default: the paper's square)")
+    ap.add_argument("--transport-query", choices=["crops", "features"], default=None,
+                    help="policy transport_query alone (the other half of --fast; default: the paper's crops)")
     ap.add_argument("--tag", default="", help="name suffix for this variant's run directories and table rows "
                     "(e.g. lr1e-4), so it sits beside the runs of other settings")
     ap.add_argument("--test-time-rotations", type=int, default=1,
@@ -424,8 +446,8 @@ def main(argv=None) -> None:
                    "test": test, "train_s": train_s, "checkpoint": str(ckpt)}
             if args.tag:
                 row["tag"] = args.tag
-            if args.fast:
-                row["variant"] = "fast"
+            if _variant(args):
+                row["variant"] = _variant(args)
             if args.aug_rotation_std_deg is not None:
                 row["aug_rotation_std_deg"] = args.aug_rotation_std_deg
             if args.test_time_rotations > 1:

@@ -192,3 +192,22 @@ def test_the_augmentation_rotation_is_passed_checked_and_labelled(se, tmp_path, 
     assert "| block-insertion (augmentation rotation std 180 deg) | 1 | 1500 | 90.0 |" in wide.out.read_text()
     with pytest.raises(SystemExit):
         se.main(["--aug-rotation-std-deg", "-1", "--workdir", str(tmp_path / "w"), "--out", str(tmp_path / "o.md")])
+
+
+def test_fast_variant_and_its_halves_get_their_own_runs(se, tmp_path):
+    """--fast (both halves), --attention-padding none and --transport-query features each get a run
+    directory and row name, and a run of one model is never reused for another."""
+    task = "block-insertion"
+    paper = _args(se, tmp_path)
+    cases = {"fast": ["--fast"], "attention-none": ["--attention-padding", "none"],
+             "query-features": ["--transport-query", "features"]}
+    assert se._variant(paper) is None and se._run_dir(paper, task, 1).name == "n1"
+    cfg = _train_config(se, paper, task, 1)
+    assert se._same_run(cfg, task, 1, paper)
+    for name, extra in cases.items():
+        args = _args(se, tmp_path, *extra)
+        assert se._variant(args) == name and se._run_dir(args, task, 1).name == f"n1_{name}"
+        assert not se._same_run(cfg, task, 1, args)  # a paper-model run is not this model's
+        mine = _train_config(se, args, task, 1)
+        mine["policy"].update(attention_padding=se._model(args)[0], transport_query=se._model(args)[1])
+        assert se._same_run(mine, task, 1, args) and not se._same_run(mine, task, 1, paper)
