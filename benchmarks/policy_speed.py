@@ -32,12 +32,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import resource
 import subprocess
 import sys
 import time
 from pathlib import Path
+
+from lerobot_transporter.machine import cpu_model
 
 OPTIONS = ("fast", "bf16", "ckpt")
 
@@ -145,16 +146,6 @@ def run_case(impl: str, batch_size: int, repeats: int, threads: int, what: str, 
         "peak_gpu_gb": torch.cuda.max_memory_allocated() / 1e9 if device == "cuda" else None,
         "package": str(Path(lerobot_transporter.__file__).resolve().parent.parent),
     }
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def device_name(device: str) -> str:

@@ -22,20 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
+from lerobot_transporter.machine import cpu_model
+
 ROOT = Path(__file__).resolve().parents[1]
 #: Side-by-side measurement of the original Ravens oracle (task -> seconds per episode, ...).
 DEFAULT_ORIGINAL = ROOT / "benchmarks" / "results" / "sim_speed_original.json"
-
-
-def cpu_model() -> str:
-    """The CPU's model name as /proc/cpuinfo (and lscpu) gives it, else platform's guess."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def load_original(path: str | Path | None) -> dict:

@@ -15,9 +15,10 @@ import contextlib
 import functools
 import logging
 import warnings
-from pathlib import Path
 
 import torch
+
+from ..machine import cpu_flags
 
 _log = logging.getLogger(__name__)
 
@@ -25,22 +26,11 @@ _log = logging.getLogger(__name__)
 NATIVE_BF16_FLAGS = ("amx_bf16", "avx512_bf16")
 
 
-def _cpuinfo_flags(path: str = "/proc/cpuinfo") -> set[str]:
-    try:
-        text = Path(path).read_text()
-    except OSError:
-        return set()
-    for line in text.splitlines():
-        if line.startswith(("flags", "Features")):  # x86 / arm
-            return set(line.split(":", 1)[1].split())
-    return set()
-
-
 @functools.lru_cache(maxsize=None)
 def cpu_bf16_capability() -> tuple[bool, str]:
     """(native bfloat16 on this CPU, a short description of the capability) -- e.g.
     ``(True, "AMX-BF16")`` or ``(False, "AVX2 (no AMX-BF16 or AVX512-BF16)")``."""
-    flags = _cpuinfo_flags()
+    flags = cpu_flags()
     cpu = getattr(torch._C, "_cpu", None)  # torch's own probes (cpuinfo), where present
     amx = "amx_bf16" in flags or bool(cpu and getattr(cpu, "_is_amx_tile_supported", lambda: False)())
     avx512bf16 = "avx512_bf16" in flags or bool(cpu and getattr(cpu, "_is_avx512_bf16_supported", lambda: False)())
