@@ -324,16 +324,34 @@ def test_activation_checkpointing_recomputes_in_chunks():
         assert calls == [5]
 
 
+_FLUSH_CHECK = """
+import sys, torch
+sys.path.insert(0, sys.argv[1])
+from test_policy import tiny_config
+from lerobot_transporter.policy.modeling_transporter import TransporterPolicy
+if not torch.set_flush_denormal(False):
+    print("unsupported"); raise SystemExit(0)
+subnormal = lambda: (torch.tensor([1e-20]) * 1e-20).item()  # 1e-40: below float32's 1.2e-38
+assert subnormal() != 0
+TransporterPolicy(tiny_config(flush_denormal=False))
+assert subnormal() != 0
+TransporterPolicy(tiny_config())
+assert subnormal() == 0
+print("ok")
+"""
+
+
 def test_flush_denormal_is_switched_on_by_the_policy():
-    tiny = torch.tensor([1e-40])  # a subnormal float32
-    try:
-        torch.set_flush_denormal(False)
-        assert tiny * 1.0 != 0
-        TransporterPolicy(tiny_config(flush_denormal=False))
-        assert torch.tensor([1e-40]) * 1.0 != 0
-        TransporterPolicy(tiny_config())
-        if not torch.set_flush_denormal(True):
-            pytest.skip("this CPU has no flush-to-zero mode")
-        assert torch.tensor([1e-40]) * 1.0 == 0
-    finally:
-        torch.set_flush_denormal(True)
+    """The process-wide flush-to-zero mode: left alone with flush_denormal=False, switched on by
+    default (in a fresh interpreter, so no other test's setting leaks in)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    proc = subprocess.run([sys.executable, "-c", _FLUSH_CHECK, str(Path(__file__).parent)], capture_output=True,
+                          text=True, env=env, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    if proc.stdout.strip() == "unsupported":
+        pytest.skip("this CPU has no flush-to-zero mode")
+    assert proc.stdout.strip().endswith("ok")
