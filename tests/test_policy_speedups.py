@@ -15,7 +15,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from lerobot_transporter.policy import TransporterConfig, precision
+from lerobot_transporter.policy import precision
 from lerobot_transporter.policy.labels import pad_and_normalize
 from lerobot_transporter.policy.modeling_transporter import TransporterPolicy
 from lerobot_transporter.policy.networks import correlate_reference, query_window, rotated_crops

@@ -49,17 +49,23 @@ def _make_dataset(root, H=H, W=W):
     ds.finalize()
 
 
+def _train_two_steps(root, out, policy_args):
+    """lerobot-train, 2 steps at batch 2 on the dataset at ``root`` -> the last checkpoint's
+    pretrained_model folder."""
+    env = dict(os.environ, HF_HUB_OFFLINE="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    cmd = [sys.executable, "-m", "lerobot.scripts.lerobot_train", "--dataset.repo_id=local/transporter_tiny",
+           f"--dataset.root={root}", *policy_args, "--num_workers=0", "--steps=2", "--batch_size=2",
+           "--env_eval_freq=0", "--save_freq=2", "--log_freq=1", "--wandb.enable=false", f"--output_dir={out}"]
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-5000:]
+    return out / "checkpoints" / "last" / "pretrained_model"
+
+
 def test_lerobot_train_smoke_and_reload(tmp_path):
     root = tmp_path / "data"
     _make_dataset(root)
     out = tmp_path / "train"
-    env = dict(os.environ, HF_HUB_OFFLINE="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
-    cmd = [sys.executable, "-m", "lerobot.scripts.lerobot_train", "--dataset.repo_id=local/transporter_tiny",
-           f"--dataset.root={root}", *POLICY_ARGS, "--num_workers=0", "--steps=2", "--batch_size=2",
-           "--env_eval_freq=0", "--save_freq=2", "--log_freq=1", "--wandb.enable=false", f"--output_dir={out}"]
-    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-5000:]
-    ckpt = out / "checkpoints" / "last" / "pretrained_model"
+    ckpt = _train_two_steps(root, out, POLICY_ARGS)
     for name in ("config.json", "model.safetensors", "policy_preprocessor.json", "policy_postprocessor.json"):
         assert (ckpt / name).exists(), name
 
@@ -81,16 +87,10 @@ def test_lerobot_train_and_eval_with_use_amp(tmp_path):
     pytest.importorskip("pybullet")
     root = tmp_path / "data"
     _make_dataset(root, 320, 160)  # the env's map size, so lerobot-eval can run the checkpoint
-    out = tmp_path / "train"
-    env = dict(os.environ, HF_HUB_OFFLINE="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
     small = ["--policy.type=transporter", "--policy.crop_size=16", "--policy.n_rotations=12",
              "--policy.width_divisor=16", "--policy.device=cpu", "--policy.use_amp=true"]
-    cmd = [sys.executable, "-m", "lerobot.scripts.lerobot_train", "--dataset.repo_id=local/transporter_tiny",
-           f"--dataset.root={root}", *small, "--num_workers=0", "--steps=2", "--batch_size=2",
-           "--env_eval_freq=0", "--save_freq=2", "--log_freq=1", "--wandb.enable=false", f"--output_dir={out}"]
-    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-5000:]
-    ckpt = out / "checkpoints" / "last" / "pretrained_model"
+    ckpt = _train_two_steps(root, tmp_path / "train", small)
+    env = dict(os.environ, HF_HUB_OFFLINE="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
     cmd = [sys.executable, "-m", "lerobot.scripts.lerobot_eval", f"--policy.path={ckpt}", "--policy.use_amp=true",
            "--env.type=ravens", "--env.task=block-insertion", "--env.heightmap_source=orthographic",
            "--eval.n_episodes=1", "--eval.batch_size=1", "--eval.use_async_envs=false", "--policy.device=cpu",
