@@ -16,7 +16,7 @@ Frames and units
   y in [y_min + row*s, y_min + (row+1)*s) (points are binned with floor). Heights are
   metres above ``bounds[2, 0]``.
 
-The reconstruction rule (Ravens, facts §1.3), implemented exactly:
+The reconstruction rule (Ravens' ``ravens/utils/utils.py``, ``reconstruct_heightmaps``), implemented exactly:
 
 1. back-project each depth pixel: x = (col - cx) * d / fx, y = (row - cy) * d / fy, z = d;
 2. transform to world with the camera pose;

@@ -27,7 +27,7 @@ X0, Y0 = BOUNDS[0, 0], BOUNDS[1, 0]
 
 
 # --------------------------------------------------------------------------------------
-# The straightforward rule (facts §1.3), written as plainly as possible.
+# The straightforward rule (Ravens' ``ravens/utils/utils.py``), written as plainly as possible.
 # --------------------------------------------------------------------------------------
 
 

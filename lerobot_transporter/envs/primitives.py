@@ -1,6 +1,6 @@
 """Motion primitives parameterised by two poses: pick-and-place (suction) and push (spatula).
 
-They follow the original Ravens primitives (facts §1.7) with every limit in simulation
+They follow the original Ravens primitives (Ravens' ``ravens/tasks/primitives.py``) with every limit in simulation
 steps: each primitive ends within its step budget and reports whether it completed.
 Poses are ``(position m, quaternion xyzw)`` of the tool tip in the world frame; offsets
 such as the approach height are applied in the pose's own frame.

@@ -84,7 +84,7 @@ class TransporterConfig(PreTrainedConfig):
             per action; training ignores it. Override at evaluation with
             ``lerobot-eval --policy.path=... --policy.test_time_rotations=6``.
 
-    SE(3) place head (the paper's hybrid 6DoF model, facts §3.5)
+    SE(3) place head (the paper's hybrid 6DoF model, appendix "SE(3) Transporter Networks")
         place_head: "se2" (default: the SE(2) model, x, y, yaw; place z read from the height
             map) or "se3": the SE(2) transport gives the place pixel and bin as before, and
             a regression key/query pair with ``se3_channels`` outputs gives three

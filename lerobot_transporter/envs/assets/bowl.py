@@ -9,7 +9,7 @@ off-centre by about 2.6 cm; see ``tasks/place_red_in_green.py`` for why we centr
   4 mm thick measured horizontally; a flat 4 mm floor whose top (inner) face has a
   radius of about 3.45 cm, wider than a 4 cm cube's diagonal (5.66 cm).
 
-Two descriptions of the same solid, kept consistent (facts §6.15):
+Two descriptions of the same solid, kept consistent (collision where it is drawn, this project's choice):
 
 * :func:`bowl_mesh`: the closed, outward-wound triangle mesh (visual), written as an OBJ by
   :func:`bowl_obj_path`;

@@ -14,7 +14,7 @@ Each shape is written as two OBJ files in the asset cache (on demand, atomically
   object, which reproduces the shape exactly. The pieces come from the outline's
   triangulation, merged greedily into convex polygons (Hertel-Mehlhorn).
 
-The kit shapes (ids 0-19, names and symmetries of facts §2.7) are drawn in "units" of
+The kit shapes (ids 0-19, names and symmetries of Ravens' ``ravens/tasks/assembling_kits.py``) are drawn in "units" of
 about 20 across and scaled by ``KIT_SCALE`` = 0.003 m per unit (about 6 cm), 2 cm tall.
 Footprints follow the facts' table; deliberate differences: the triangle is equilateral
 (side 20 units, so 20 x 17.3, consistent with its 2 pi/3 symmetry) and the star is a
@@ -43,7 +43,7 @@ KIT_SCALE = 0.003
 KIT_OBJECT_HEIGHT = 0.02
 KIT_HOLE_HEIGHT = 0.002
 
-#: Shape names by id (facts §2.7; ids 14-19 are the held-out test shapes).
+#: Shape names by id (Ravens' ``ravens/tasks/assembling_kits.py``; ids 14-19 are the held-out test shapes).
 SHAPE_NAMES = (
     "letter_R", "letter_A", "triangle", "square", "plus", "letter_T", "diamond", "pentagon",
     "rectangle", "flower", "star", "circle", "letter_G", "letter_V", "letter_E", "letter_L",

@@ -20,7 +20,7 @@ pybullet indices (both variants, loaded with ``useFixedBase=True``): joints/link
 (``TIP_LINK``). The suction tip link carries the suction cup's collision cylinder with its
 bottom face exactly at the tip frame.
 
-Spatula: the blade is a box 0.05 x 0.005 x 0.11 m (facts §1.5) with friction 1.0. In the
+Spatula: the blade is a box 0.05 x 0.005 x 0.11 m (Ravens' ``ravens/tasks/grippers.py``) with friction 1.0. In the
 tip frame its 11 cm side runs along z (from the tip up towards the flange), its 5 cm width
 along **y** and its 5 mm thickness along **x**; the tip frame is at the centre of the
 blade's bottom edge. So at yaw 0 the blade's broad face looks along world +x, and a push
@@ -146,7 +146,7 @@ JOINT_UPPER = -JOINT_LOWER
 JOINT_EFFORT = np.array([150.0, 150.0, 150.0, 28.0, 28.0, 28.0])
 JOINT_VELOCITY = np.full(6, PI)
 
-#: IK null-space limits in the spirit of Ravens (facts §1.6; the UR5e shares the UR5's DH
+#: IK null-space limits in the spirit of Ravens (``solve_ik`` in ``ravens/environments/environment.py``; the UR5e shares the UR5's DH
 #: sign conventions, so the same numbers apply): base pan within +-90 deg of facing +x,
 #: shoulder lift between horizontal-forward (0) and 45 deg past vertical, others free.
 IK_LOWER_LIMITS = np.array([-3 * PI / 2, -2.3562, -17.0, -17.0, -17.0, -17.0])

@@ -1,4 +1,4 @@
-"""align-box-corner: push a randomly sized box into the green L corner marker (facts §2.4).
+"""align-box-corner: push a randomly sized box into the green L corner marker (Ravens' ``ravens/tasks/align_box_corner.py``).
 
 The unseen-object case: every episode draws a new box size, x, y ~ U(0.05, 0.15) m and
 z ~ U(0.01, 0.06) m (Ravens' ``get_random_size``), a box of mass 0.1 kg, friction 1.0,
@@ -20,7 +20,7 @@ Deliberate choices:
 * **Collision under the visual.** Ravens' marker template keeps its two 1 mm collision
   boxes at fixed offsets (0.025, 0) and (0, 0.025), i.e. inside the box's target
   footprint for most sizes, where a placed box rests on them tilted. Ours collides exactly
-  where it is drawn (facts §6.15): the bars lie outside the target footprint.
+  where it is drawn (a choice of this project; README, "Simulator"): the bars lie outside the target footprint.
 * Randomness in Ravens' order: box size, marker pose, box pose, box shade.
 """
 

@@ -1,6 +1,6 @@
 """assembling-kits: put five shapes into the matching holes of a kit board.
 
-Scene (facts §2.7): a fixed brown kit board 0.28 x 0.20 x 0.005 m at a random pose, with
+Scene (Ravens' ``ravens/tasks/assembling_kits.py``): a fixed brown kit board 0.28 x 0.20 x 0.005 m at a random pose, with
 five shallow dark holes at (-0.09, 0.045), (0, 0.045), (0.09, 0.045), (-0.045, -0.045),
 (0.045, -0.045) m in the board frame, each at a random yaw. Five shapes are drawn **with
 replacement** from the training shapes (ids 0-13, ``mode`` ``train`` or ``val``) or the

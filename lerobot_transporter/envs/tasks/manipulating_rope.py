@@ -1,6 +1,6 @@
 """manipulating-rope: lay a 20-bead rope along the open side of a three-sided square.
 
-Scene (facts §2.9): a rope of ``N_BEADS`` = 20 beads, each a 1 cm collision cube (half
+Scene (Ravens' ``ravens/tasks/manipulating_rope.py``): a rope of ``N_BEADS`` = 20 beads, each a 1 cm collision cube (half
 extent 5 mm) with a 7.5 mm-radius sphere visual and 0.1 kg; consecutive beads are joined by
 point-to-point constraints (max force 100 N) at ``BEAD_SPACING`` = L / 20 = 1.414 cm, where
 L = 2 x 0.005 x 20 x sqrt(2) = 0.283 m is the rope length. Beads 1-18 are red, the two end

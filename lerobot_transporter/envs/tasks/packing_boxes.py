@@ -1,6 +1,6 @@
 """packing-boxes: pack boxes that were cut from a container's volume back into it.
 
-Scene (facts §2.8): a fixed brown container with inner size x, y ~ U(0.05, 0.3) m and
+Scene (Ravens' ``ravens/tasks/packing_boxes.py``): a fixed brown container with inner size x, y ~ U(0.05, 0.3) m and
 height 0.05 m (2 mm floor and walls) at a random pose. Its inner volume, less a 1 cm
 margin in x and y, is cut by a random KD split: while any side is longer than 2 x 5 cm,
 an axis among the splittable ones is chosen uniformly and cut at a uniform position

@@ -1,6 +1,6 @@
 """palletizing-boxes: stack 18 boxes on a pallet, one spawned at a time, layers transposed.
 
-Scene (facts §2.6): a fixed light-wood pallet of 0.30 x 0.25 x 0.0375 m at (0.5, 0.25) with
+Scene (Ravens' ``ravens/tasks/palletizing_boxes.py``): a fixed light-wood pallet of 0.30 x 0.25 x 0.0375 m at (0.5, 0.25) with
 yaw 0, built from boxes (a deck of slats on three stringers, its top at z = 0.0375). The
 stack is a 0.19 m cube of ``STACK_DIM`` = (2, 3, 3) boxes with 1 cm margins, so each box is
 0.09 x 0.0567 x 0.0567 m; x and y are swapped before every layer, so layer 0 is 3 x 2

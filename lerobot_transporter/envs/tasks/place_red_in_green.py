@@ -1,4 +1,4 @@
-"""place-red-in-green: put every red block into a green bowl (facts §2.2).
+"""place-red-in-green: put every red block into a green bowl (Ravens' ``ravens/tasks/place_red_in_green.py``).
 
 Scene, in Ravens' order (all randomness from ``env.rng``):
 

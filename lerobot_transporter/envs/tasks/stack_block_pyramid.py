@@ -1,4 +1,4 @@
-"""stack-block-pyramid: stack six blocks into a 3-2-1 pyramid on a base (facts §2.5).
+"""stack-block-pyramid: stack six blocks into a 3-2-1 pyramid on a base (Ravens' ``ravens/tasks/stack_block_pyramid.py``).
 
 Scene (randomness from ``env.rng``, in Ravens' order): a fixed base of three 5 x 5 x
 0.5 cm squares at y = -0.05, 0, +0.05 in its frame, in three browns, sampled with footprint

@@ -1,6 +1,6 @@
 """sweeping-piles: push a pile of 50 small blocks into a 12 cm goal zone with a spatula.
 
-Scene (facts §2.10): a green, visual-only square outline (0.12 m outer, 0.108 m inner, a
+Scene (Ravens' ``ravens/tasks/sweeping_piles.py``): a green, visual-only square outline (0.12 m outer, 0.108 m inner, a
 6 mm border, 1 mm tall) at a random pose from ``get_random_pose`` over a 0.12 m footprint;
 ``N_BLOCKS`` = 50 red 1 cm cubes of 1 g, friction 0.5, at x ~ U(0.40, 0.60),
 y ~ U(-0.10, 0.10), z = 0.01, yaw ~ U(0, 2 pi) (they may start overlapping and spread while

@@ -1,6 +1,6 @@
 """towers-of-hanoi: move three disks from the first peg to the third, one legal move a step.
 
-Scene (facts §2.3): a fixed stand of three 12 x 12 x 1 cm slabs at y = -0.12, 0, +0.12 m in
+Scene (Ravens' ``ravens/tasks/towers_of_hanoi.py``): a fixed stand of three 12 x 12 x 1 cm slabs at y = -0.12, 0, +0.12 m in
 the stand frame (light, normal and dark brown), each with a peg (cylinder, radius 5 mm,
 length 5 cm, centred 3 cm above the stand origin). The stand is sampled with the
 footprint 0.12 x 0.36 x 0.01 m at a random yaw. Three annular disks, 1 cm thick, inner
