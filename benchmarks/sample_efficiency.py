@@ -69,6 +69,8 @@ def _variant(args) -> str | None:
         return "fast"
     return "attention-none" if model[0] != PAPER_POLICY[0] else "query-features"
 BIN = Path(sys.executable).parent
+#: lerobot-train's default --seed: runs at this training seed keep the plain run directory names.
+DEFAULT_SEED = 1000
 
 
 def run(cmd: list[str], log: Path) -> None:
@@ -169,7 +171,7 @@ def _se3_lr(task: str, args) -> float | None:
 
 def _run_dir(args, task: str, n: int) -> Path:
     """``workdir/task/n<demos>``; an SE(3) run with non-default head settings gets its own
-    ``n<demos>[_shared][_tilt-yaw][_per-channel][_se3lr<lr>][_rot<deg>][_fast][_<tag>]`` so the variants
+    ``n<demos>[_shared][_tilt-yaw][_per-channel][_se3lr<lr>][_rot<deg>][_fast][_<tag>][_seed<s>]`` so the variants
     can sit side by side."""
     suffix = ("_shared" if _networks(task, args) == "shared" else "") + (
         "_tilt-yaw" if _tilt_frame(task, args) == "yaw" else "") + (
@@ -177,7 +179,8 @@ def _run_dir(args, task: str, n: int) -> Path:
         f"_se3lr{args.se3_lr:g}" if _se3_lr(task, args) is not None else "") + (
         f"_rot{args.aug_rotation_std_deg:g}" if args.aug_rotation_std_deg is not None else "") + (
         f"_{_variant(args)}" if _variant(args) else "") + (
-        f"_{args.tag}" if args.tag else "")
+        f"_{args.tag}" if args.tag else "") + (
+        f"_seed{args.seed}" if args.seed != DEFAULT_SEED else "")
     return args.workdir / task / f"n{n}{suffix}"
 
 
@@ -189,7 +192,7 @@ def _eval_suffix(args) -> str:
 def _row_key(r: dict) -> tuple:
     return (r["task"], r["demos"], r.get("steps"), r.get("tilt_frame"), r.get("networks"), r.get("values"),
             r.get("se3_lr"), r.get("tag"), r.get("test_time_rotations"), r.get("aug_rotation_std_deg"),
-            r.get("variant"))
+            r.get("variant"), r.get("seed", DEFAULT_SEED))
 
 
 def _default_aug_rotation_std_deg() -> float:
@@ -214,7 +217,7 @@ def _same_run(cfg: dict, task: str, n: int, args) -> bool:
     # runs made before the fast variant existed are the paper model's
     same_model = ((pol.get("attention_padding", "square"), pol.get("transport_query", "crops"))
                   == _model(args))
-    return (same_model and cfg.get("batch_size") == args.batch_size and pol.get("lr") == args.lr
+    return (same_model and cfg.get("seed", DEFAULT_SEED) == args.seed and cfg.get("batch_size") == args.batch_size and pol.get("lr") == args.lr
             and pol.get("aug_rotation_std_deg", default_rot) == rot
             and pol.get("width_divisor") == args.width_divisor and cfg.get("dataset", {}).get("episodes") == list(range(n))
             and pol.get("place_head") == _place_head(task) and same_frame)
@@ -265,12 +268,63 @@ def train(task: str, n: int, demo_root: Path, run_dir: Path, args, save_every: i
                if _variant(args) else []),
              f"--policy.lr={args.lr}", f"--policy.device={args.device}", f"--dataset.repo_id=local/ravens_{task}",
              f"--dataset.root={demo_root}", f"--dataset.episodes={episodes}", f"--steps={args.steps}",
-             f"--batch_size={args.batch_size}", f"--save_freq={save_every}", "--env_eval_freq=0", "--num_workers=0",
+             f"--batch_size={args.batch_size}", f"--seed={args.seed}", f"--save_freq={save_every}", "--env_eval_freq=0", "--num_workers=0",
              "--log_freq=100", "--wandb.enable=false", f"--output_dir={train_dir}"], log)  # fmt: skip
         previous = 0.0
     seconds = None if previous is None else round(previous + time.time() - t0, 1)
     timing.write_text(json.dumps({"seconds": seconds, "steps": args.steps}) + "\n")
     return seconds
+
+
+def record_demos(task: str, n: int, args) -> Path:
+    """``ravens-record`` of ``n`` oracle demos (train seeds) into ``workdir/task/demos``, once per
+    task: datasets with fewer demos use its first episodes, and a longer recording extends it."""
+    demo_root = args.workdir / task / "demos"
+    run([str(BIN / "ravens-record"), "--task", task, "--episodes", str(n), "--root", str(demo_root),
+         "--heightmap-source", args.heightmap_source, "--no-progress"], args.workdir / task / "record.log")  # fmt: skip
+    return demo_root
+
+
+def run_cell(task: str, n: int, demo_root: Path, args, eval_steps: list[int], save_every: int) -> dict:
+    """Train (or reuse, or resume) one task x demo-count run, validate each checkpoint in
+    ``eval_steps``, test the best one; returns the result row."""
+    run_dir = _run_dir(args, task, n)
+    train_s = train(task, n, demo_root, run_dir, args, save_every)
+    train_dir = run_dir / "train"
+    val = {}
+    for step in eval_steps:
+        ckpt = train_dir / "checkpoints" / f"{step:06d}" / "pretrained_model"
+        val[step] = evaluate(ckpt, task, args, args.val_seed, args.val_episodes,
+                             run_dir / f"val_{step}{_eval_suffix(args)}")
+    best = max(val, key=lambda s: (val[s], -s))
+    ckpt = train_dir / "checkpoints" / f"{best:06d}" / "pretrained_model"
+    test_dir = run_dir / f"test{_eval_suffix(args)}"
+    test = evaluate(ckpt, task, args, 1000, args.test_episodes, test_dir)
+    overall = json.loads((test_dir / "eval_info.json").read_text())["overall"]
+    row = {"task": task, "demos": n, "steps": args.steps, "lr": args.lr, "val": val, "best_step": best,
+           "test": test, "train_s": train_s, "checkpoint": str(ckpt)}
+    # the stricter metric beside the paper's: the share of test episodes completed (LeRobot's pc_success)
+    if "pc_success" in overall:
+        row["test_completion"] = round(float(overall["pc_success"]) / 100, 4)
+    if "eval_ep_s" in overall:
+        row["test_eval_ep_s"] = round(float(overall["eval_ep_s"]), 2)
+    if args.seed != DEFAULT_SEED:
+        row["seed"] = args.seed
+    if args.tag:
+        row["tag"] = args.tag
+    if _variant(args):
+        row["variant"] = _variant(args)
+    if args.aug_rotation_std_deg is not None:
+        row["aug_rotation_std_deg"] = args.aug_rotation_std_deg
+    if args.test_time_rotations > 1:
+        row["test_time_rotations"] = args.test_time_rotations
+    if _place_head(task) == "se3":
+        row["tilt_frame"], row["networks"] = _tilt_frame(task, args), _networks(task, args)
+        row["values"] = _values(task, args)
+        if args.se3_lr is not None:
+            row["se3_lr"] = args.se3_lr
+        row["mae"] = pose_errors(ckpt, task, args, 1000, args.test_episodes)
+    return row
 
 
 def write_table(results: list[dict], args, argv, eval_steps) -> None:
@@ -391,6 +445,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="policy attention_padding alone (one half of --fast; default: the paper's square)")
     ap.add_argument("--transport-query", choices=["crops", "features"], default=None,
                     help="policy transport_query alone (the other half of --fast; default: the paper's crops)")
+    ap.add_argument("--seed", type=int, default=DEFAULT_SEED,
+                    help="training seed (lerobot-train --seed: initialisation, batch order, augmentation); "
+                         f"a seed other than {DEFAULT_SEED} gets its own run directories (_seed<s>) and rows")
     ap.add_argument("--tag", default="", help="name suffix for this variant's run directories and table rows "
                     "(e.g. lr1e-4), so it sits beside the runs of other settings")
     ap.add_argument("--test-time-rotations", type=int, default=1,
@@ -425,39 +482,9 @@ def main(argv=None) -> None:
     # protocol can be run in pieces and a longer schedule sits next to a shorter one.
     results = []
     for task in args.tasks:
-        demo_root = args.workdir / task / "demos"
-        # One recording per task: datasets with fewer demos use its first n episodes.
-        need = max(args.demos)
-        run([str(BIN / "ravens-record"), "--task", task, "--episodes", str(need), "--root", str(demo_root),
-             "--heightmap-source", args.heightmap_source, "--no-progress"], args.workdir / task / "record.log")  # fmt: skip
+        demo_root = record_demos(task, max(args.demos), args)
         for n in args.demos:
-            run_dir = _run_dir(args, task, n)
-            train_s = train(task, n, demo_root, run_dir, args, save_every)
-            train_dir = run_dir / "train"
-            val = {}
-            for step in eval_steps:
-                ckpt = train_dir / "checkpoints" / f"{step:06d}" / "pretrained_model"
-                val[step] = evaluate(ckpt, task, args, args.val_seed, args.val_episodes,
-                                     run_dir / f"val_{step}{_eval_suffix(args)}")
-            best = max(val, key=lambda s: (val[s], -s))
-            ckpt = train_dir / "checkpoints" / f"{best:06d}" / "pretrained_model"
-            test = evaluate(ckpt, task, args, 1000, args.test_episodes, run_dir / f"test{_eval_suffix(args)}")
-            row = {"task": task, "demos": n, "steps": args.steps, "lr": args.lr, "val": val, "best_step": best,
-                   "test": test, "train_s": train_s, "checkpoint": str(ckpt)}
-            if args.tag:
-                row["tag"] = args.tag
-            if _variant(args):
-                row["variant"] = _variant(args)
-            if args.aug_rotation_std_deg is not None:
-                row["aug_rotation_std_deg"] = args.aug_rotation_std_deg
-            if args.test_time_rotations > 1:
-                row["test_time_rotations"] = args.test_time_rotations
-            if _place_head(task) == "se3":
-                row["tilt_frame"], row["networks"] = _tilt_frame(task, args), _networks(task, args)
-                row["values"] = _values(task, args)
-                if args.se3_lr is not None:
-                    row["se3_lr"] = args.se3_lr
-                row["mae"] = pose_errors(ckpt, task, args, 1000, args.test_episodes)
+            row = run_cell(task, n, demo_root, args, eval_steps, save_every)
             results.append(row)
             print(json.dumps(row), flush=True)
             write_table(results, args, argv, eval_steps)

@@ -208,3 +208,20 @@ def test_fast_variant_and_its_halves_get_their_own_runs(se, tmp_path):
         mine = _train_config(se, args, task, 1)
         mine["policy"].update(attention_padding=se._model(args)[0], transport_query=se._model(args)[1])
         assert se._same_run(mine, task, 1, args) and not se._same_run(mine, task, 1, paper)
+
+
+def test_a_training_seed_gets_its_own_run_and_reaches_lerobot_train(se, tmp_path, monkeypatch):
+    """--seed S (not LeRobot's default 1000) trains into n<d>_seed<S>, passes --seed to
+    lerobot-train and never reuses a run of another seed."""
+    task = "block-insertion"
+    plain, other = _args(se, tmp_path), _args(se, tmp_path, "--seed", "1001")
+    assert se._run_dir(plain, task, 1).name == "n1" and se._run_dir(other, task, 1).name == "n1_seed1001"
+    cfg = _train_config(se, plain, task, 1)
+    assert se._same_run(cfg, task, 1, plain)  # a config without a seed field: LeRobot's default
+    cfg["seed"] = 1000
+    assert se._same_run(cfg, task, 1, plain) and not se._same_run(cfg, task, 1, other)
+    calls = []
+    monkeypatch.setattr(se, "run", lambda cmd, log: calls.append(cmd))
+    se._run_dir(other, task, 1).mkdir(parents=True)
+    se.train(task, 1, tmp_path / "demos", se._run_dir(other, task, 1), other, 500)
+    assert "--seed=1001" in calls[0]

@@ -1,0 +1,117 @@
+"""benchmarks/ravens_table.py bookkeeping: cells merge into one results file (a rerun replaces its
+own cell and seed, keeps every other), the generated tables mark missing cells and spreads, the
+ten-task mean appears only when all ten cells are in, and the README's committed table is the one
+the committed results file generates (no training here)."""
+
+from __future__ import annotations
+
+import json
+from types import SimpleNamespace
+
+import pytest
+
+from _helpers import load_benchmark
+
+
+@pytest.fixture(scope="module")
+def rt():
+    return load_benchmark("ravens_table")
+
+
+def _row(task, demos, test, seed=1000, recipe="cpu-v1", completion=None):
+    return {"recipe": recipe, "task": task, "demos": demos, "seed": seed, "test": test,
+            "test_completion": completion, "val": {"1000": test}, "best_step": 1000, "train_s": 1.0}
+
+
+def test_a_rerun_replaces_its_own_cell_and_keeps_the_others(rt):
+    recipe = rt.RECIPES["cpu-v1"]
+    data = rt.merge({"recipes": {}, "cells": []}, [_row("towers-of-hanoi", 10, 0.5), _row("block-insertion", 1, 0.9)],
+                    recipe)
+    data = rt.merge(data, [_row("block-insertion", 1, 0.8, seed=1001)], recipe)  # another seed: kept apart
+    data = rt.merge(data, [_row("towers-of-hanoi", 10, 0.7)], recipe)  # the same cell and seed: replaced
+    got = [(r["task"], r["demos"], r["seed"], r["test"]) for r in data["cells"]]
+    # in the paper's task order, then demos and seed
+    assert got == [("block-insertion", 1, 1000, 0.9), ("block-insertion", 1, 1001, 0.8), ("towers-of-hanoi", 10, 1000, 0.7)]
+    assert data["recipes"]["cpu-v1"]["steps"] == recipe.steps and data["recipes"]["cpu-v1"]["eval_steps"] == [1000, 2000]
+
+
+def test_the_results_file_round_trips_and_a_bad_cell_is_named(rt, tmp_path):
+    path = tmp_path / "r.json"
+    data = rt.merge(rt.load(path), [_row("block-insertion", 1, 0.9)], rt.RECIPES["cpu-v1"])
+    rt.save(data, path)
+    assert rt.load(path) == data
+    path.write_text(json.dumps({"recipes": {}, "cells": [{"recipe": "cpu-v1", "task": "block-insertion"}]}))
+    with pytest.raises(SystemExit, match=r"cells\[0\] lacks demos, seed, test"):
+        rt.load(path)
+
+
+def test_tables_mark_missing_cells_spreads_and_incomplete_means(rt):
+    recipe = rt.RECIPES["cpu-v1"]
+    rows = [_row("block-insertion", 1, s, seed=1000 + i, completion=c)
+            for i, (s, c) in enumerate([(0.97, 0.9), (0.88, 0.8), (0.91, 0.85)])]
+    data = rt.merge({"recipes": {}, "cells": []}, rows, recipe)
+    summary = "\n".join(rt.summary_table(data, "cpu-v1"))
+    assert "| block-insertion | 92.0 (88.0-97.0, 3 seeds) / 100 / 100 (all) | - / 100 / 100 (all) |" in summary
+    assert "| towers-of-hanoi | - / 73.1 / 98.2 (GR) |" in summary
+    assert "- (1/10 tasks) / 52.9 /" in summary  # no mean over one task
+    assert rt.cells(data, "cpu-v1")[("block-insertion", 1)].completion_text() == "85"
+    # all ten tasks in at 10 demos: the mean is theirs
+    data = rt.merge(data, [_row(t, 10, 0.5 + 0.05 * i) for i, t in enumerate(rt.TASKS)], recipe)
+    mean, have = rt.task_mean(rt.cells(data, "cpu-v1"), 10)
+    assert have == 10 and mean == pytest.approx(100 * (0.5 + 0.05 * 4.5))
+    assert ("towers-of-hanoi", 10) not in rt.missing_cells(data, "cpu-v1")
+    assert ("towers-of-hanoi", 1) in rt.missing_cells(data, "cpu-v1")
+    # the published means are the paper's and the successors' own
+    assert rt.published_mean("TN", 10) == pytest.approx(77.3, abs=0.05)
+    assert rt.published_mean("ETN", 1) == pytest.approx(72.9, abs=0.06)  # 72.85, published as 72.9
+    assert rt.best_published("stack-block-pyramid", 1) == (71.0, "CLIPort")
+
+
+def test_the_readme_block_is_replaced_and_the_rest_kept(rt, tmp_path):
+    readme, doc = tmp_path / "README.md", tmp_path / "docs" / "t.md"
+    readme.write_text(f"# Title\n\nbefore\n\n{rt.README_BEGIN}\nold\n{rt.README_END}\n\nafter\n")
+    data = rt.merge({"recipes": {}, "cells": []}, [_row("block-insertion", 10, 0.99)], rt.RECIPES["cpu-v1"])
+    rt.write_tables(data, readme, doc)
+    text = readme.read_text()
+    assert text.startswith("# Title\n\nbefore\n\n") and text.endswith("\n\nafter\n") and "old" not in text
+    assert "| block-insertion | - / 100 / 100 (all) | 99.0 / 100 / 100 (all) |" in text
+    assert "| block-insertion | 10 | 1000 | 99.0 |" in doc.read_text()
+    readme.write_text("# no block\n")
+    with pytest.raises(SystemExit, match="no generated block"):
+        rt.write_tables(data, readme, doc)
+
+
+def test_the_committed_tables_are_generated_from_the_committed_results(rt):
+    """README.md and docs/benchmarks/ravens_table.md say what benchmarks/results/ravens_table.json
+    holds: edit the file, then run `python benchmarks/ravens_table.py table`."""
+    data = rt.load()
+    assert rt.readme_block(data) in rt.README.read_text()
+    assert rt.DOC.read_text() == rt.doc_page(data)
+
+
+def test_run_merges_each_cell_with_its_recipe_seed_and_machine(rt, tmp_path, monkeypatch):
+    """`run` passes the recipe and the seed to sample_efficiency's cell runner and merges each
+    finished cell at once (a later failure keeps the earlier cells)."""
+    se = load_benchmark("sample_efficiency")
+    seen = []
+
+    def run_cell(task, n, demo_root, args, eval_steps, save_every):
+        seen.append((task, n, args.seed, args.steps, args.aug_rotation_std_deg, args.width_divisor, eval_steps))
+        if n == 100:
+            raise SystemExit("sample_efficiency: command failed")
+        return {"test": 0.5, "test_completion": 0.4, "val": {1000: 0.5}, "best_step": 1000, "train_s": 9.0}
+
+    fake = SimpleNamespace(build_parser=se.build_parser, record_demos=lambda task, n, args: tmp_path / "demos",
+                           run_cell=run_cell)
+    monkeypatch.setattr(rt, "_sample_efficiency", lambda: fake)
+    results = tmp_path / "r.json"
+    with pytest.raises(SystemExit):
+        rt.main(["run", "--tasks", "towers-of-hanoi", "--demos", "1", "10", "100", "--seeds", "1001",
+                 "--workdir", str(tmp_path / "w"), "--results", str(results)])
+    assert seen[0] == ("towers-of-hanoi", 1, 1001, 2000, 180.0, 8, [1000, 2000])
+    cells = rt.load(results)["cells"]
+    assert [(c["demos"], c["seed"], c["test_completion"]) for c in cells] == [(1, 1001, 0.4), (10, 1001, 0.4)]
+    assert cells[0]["command"] == "python benchmarks/ravens_table.py run --recipe cpu-v1 --tasks towers-of-hanoi --demos 1 --seeds 1001"
+    assert cells[0]["cpu"] and cells[0]["date"]
+    with pytest.raises(SystemExit):
+        rt.main(["run", "--demos", "0"])
