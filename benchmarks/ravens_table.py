@@ -33,6 +33,8 @@ import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from lerobot_transporter.recipes import RECIPES, Recipe
+
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results" / "ravens_table.json"
 DOC = ROOT / "docs" / "benchmarks" / "ravens_table.md"
@@ -48,48 +50,14 @@ SIXDOF = "block-insertion-sixdof"
 DEMO_COUNTS = (1, 10, 100, 1000)
 
 
-@dataclass(frozen=True)
-class Recipe:
-    """One training and evaluation recipe, applied unchanged to every task and demo count."""
+def sample_efficiency_flags(recipe: Recipe) -> list[str]:
+    """``recipe`` as benchmarks/sample_efficiency.py flags."""
+    return ["--steps", str(recipe.steps), "--eval-steps", *map(str, recipe.eval_steps),
+            "--batch-size", str(recipe.batch_size), "--width-divisor", str(recipe.width_divisor),
+            "--lr", str(recipe.lr), "--heightmap-source", recipe.heightmap_source,
+            "--aug-rotation-std-deg", f"{recipe.aug_rotation_std_deg:g}",
+            "--val-episodes", str(recipe.val_episodes), "--test-episodes", str(recipe.test_episodes)]  # fmt: skip
 
-    name: str
-    steps: int  # training steps (lerobot-train --steps)
-    eval_steps: tuple[int, ...]  # checkpoints scored on the validation episodes
-    batch_size: int
-    width_divisor: int  # 1 = the paper's network widths
-    lr: float
-    heightmap_source: str  # "orthographic" (rendered) or "cameras" (fused from the three RGB-D cameras)
-    aug_rotation_std_deg: float  # the policy's training-augmentation rotation std
-    val_episodes: int = 20  # validation seeds 5000+ choose the checkpoint
-    test_episodes: int = 100  # test seeds 1000+ score it
-    description: str = ""
-
-    def sample_efficiency_flags(self) -> list[str]:
-        return ["--steps", str(self.steps), "--eval-steps", *map(str, self.eval_steps),
-                "--batch-size", str(self.batch_size), "--width-divisor", str(self.width_divisor),
-                "--lr", str(self.lr), "--heightmap-source", self.heightmap_source,
-                "--aug-rotation-std-deg", f"{self.aug_rotation_std_deg:g}",
-                "--val-episodes", str(self.val_episodes), "--test-episodes", str(self.test_episodes)]  # fmt: skip
-
-
-RECIPES = {
-    # Chosen on validation seeds of block-insertion, place-red-in-green and align-box-corner
-    # (docs/benchmarks/sample_efficiency.md): 2000 steps beat 500-1000 on align-box-corner at 10
-    # demos, and a near-uniform rotation augmentation (std 180 deg) lifted block-insertion from
-    # 1 demo from 85 to 97. About 40 minutes of training per cell on one core of this project's CPU.
-    "cpu-v1": Recipe(
-        name="cpu-v1", steps=2000, eval_steps=(1000, 2000), batch_size=2, width_divisor=8, lr=3e-4,
-        heightmap_source="orthographic", aug_rotation_std_deg=180.0,
-        description="1/8-width networks, 2000 steps at batch 2, Adam lr 3e-4, rotation augmentation std 180 deg, "
-                    "orthographic heightmaps; checkpoints 1000 and 2000 validated on 20 episodes (seeds 5000+), "
-                    "the best tested on 100 (seeds 1000+)"),
-    # The paper's protocol (Ravens' train.py: 40k steps at batch 1, lr 1e-4, full-size networks).
-    "paper": Recipe(
-        name="paper", steps=40000, eval_steps=(1000, 2000, 5000, 10000, 20000, 40000), batch_size=1,
-        width_divisor=1, lr=1e-4, heightmap_source="cameras", aug_rotation_std_deg=60.0,
-        description="the paper's: full-size networks, 40k steps at batch 1, Adam lr 1e-4, rotation augmentation "
-                    "std 60 deg, camera heightmaps; checkpoints 1k-40k validated on 20 episodes, the best tested on 100"),
-}  # fmt: skip
 
 #: Published mean total reward x100 at 1 / 10 / 100 / 1000 demos (None: not reported).
 #: TN: the paper's Table 1 (Zeng et al., CoRL 2020). ETN: Equivariant Transporter Networks (Huang
@@ -360,13 +328,13 @@ def run_cells(args) -> None:
     for task in args.tasks:
         for seed in args.seeds:
             se_args = se.build_parser().parse_args(
-                ["--tasks", task, "--demos", *map(str, args.demos), *recipe.sample_efficiency_flags(),
+                ["--tasks", task, "--demos", *map(str, args.demos), *sample_efficiency_flags(recipe),
                  "--seed", str(seed), "--device", args.device, "--workdir", str(args.workdir),
                  "--out", str(args.workdir / "sample_efficiency.md")])  # fmt: skip
             eval_steps = sorted(recipe.eval_steps)
             demo_root = se.record_demos(task, max(args.demos), se_args)
             for n in args.demos:
-                row = se.run_cell(task, n, demo_root, se_args, eval_steps, __import__("math").gcd(*eval_steps))
+                row = se.run_cell(task, n, demo_root, se_args, eval_steps, recipe.save_every)
                 cell = {"recipe": recipe.name, "task": task, "demos": n, "seed": seed, "test": row["test"],
                         "test_completion": row.get("test_completion"), "val": row["val"],
                         "best_step": row["best_step"], "train_s": row["train_s"],

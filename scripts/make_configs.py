@@ -1,4 +1,5 @@
-"""Write configs/ravens_<name>.json: one ready lerobot-train config per Ravens task.
+"""Write configs/ravens_<name>.json and configs/cpu/ravens_<name>.json: ready lerobot-train
+configs per Ravens task, at the paper's schedule and at the CPU recipe.
 
     .venv/bin/python scripts/make_configs.py
 
@@ -7,6 +8,12 @@ Each config trains the paper-size TransporterPolicy on the task's locally record
 (40k Adam steps at lr 1e-4, batch 1, a checkpoint every 1k steps) and evaluates in the env
 during training. Use as ``lerobot-train --config_path=configs/ravens_<name>.json``; any field
 can be overridden on the command line (e.g. ``--batch_size=8 --dataset.root=...``).
+
+``configs/cpu/ravens_<name>.json`` is the same config with the ``cpu-v1`` recipe of
+``lerobot_transporter.recipes`` applied (the Ravens table's: 1/8-width networks, 2000 steps at
+batch 2, lr 3e-4, rotation augmentation std 180 deg, orthographic heightmaps, a checkpoint every
+1000 steps) and no evaluation during training (``lerobot-eval`` scores the checkpoints after).
+Record its demos with ``--heightmap-source orthographic``.
 """
 
 from __future__ import annotations
@@ -15,6 +22,7 @@ import json
 from pathlib import Path
 
 from lerobot_transporter.envs import TASK_SHORT_NAMES, TASKS
+from lerobot_transporter.recipes import RECIPES, Recipe
 
 #: Config name of each task (short names as in the paper's figures).
 CONFIG_NAMES = TASK_SHORT_NAMES
@@ -41,15 +49,37 @@ def config_for(task: str) -> dict:
     }
 
 
-def main() -> None:
-    out = Path(__file__).resolve().parent.parent / "configs"
-    out.mkdir(exist_ok=True)
+def recipe_config_for(task: str, recipe: Recipe) -> dict:
+    """``config_for(task)`` with ``recipe`` applied and no env evaluation during training."""
+    cfg = json.loads(json.dumps(config_for(task)))
+    for dotted, value in recipe.train_overrides().items():
+        *parents, leaf = dotted.split(".")
+        node = cfg
+        for p in parents:
+            node = node.setdefault(p, {})
+        node[leaf] = value
+    cfg.update(job_name=f"{cfg['job_name']}_{recipe.name}", env_eval_freq=0, num_workers=0)
+    return cfg
+
+
+def configs() -> dict[str, dict]:
+    """Every config this script writes, by path relative to the repository root."""
     missing = set(TASKS) - set(CONFIG_NAMES)
     if missing:
         raise SystemExit(f"make_configs: no config name for {sorted(missing)}")
+    out = {}
     for task in TASKS:
-        path = out / f"ravens_{CONFIG_NAMES[task]}.json"
-        path.write_text(json.dumps(config_for(task), indent=2) + "\n")
+        out[f"configs/ravens_{CONFIG_NAMES[task]}.json"] = config_for(task)
+        out[f"configs/cpu/ravens_{CONFIG_NAMES[task]}.json"] = recipe_config_for(task, RECIPES["cpu-v1"])
+    return out
+
+
+def main() -> None:
+    root = Path(__file__).resolve().parent.parent
+    for rel, cfg in configs().items():
+        path = root / rel
+        path.parent.mkdir(exist_ok=True)
+        path.write_text(json.dumps(cfg, indent=2) + "\n")
         print(path)
 
 

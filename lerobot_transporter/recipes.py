@@ -1,0 +1,71 @@
+"""Training and evaluation recipes: one fixed set of settings applied unchanged to every task.
+
+A recipe is what the Ravens table (``benchmarks/ravens_table.py``) trains each task x demo-count
+cell with, and what ``configs/cpu/ravens_<task>.json`` hold (``scripts/make_configs.py``), so that
+``lerobot-train --config_path=configs/cpu/ravens_kitting.json`` trains the model the table scores.
+Pure Python (no torch, no pybullet).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """One training and evaluation recipe."""
+
+    name: str
+    # --- training (lerobot-train) ---
+    steps: int  # training steps
+    eval_steps: tuple[int, ...]  # checkpoints scored on the validation episodes (saved every gcd of them)
+    batch_size: int
+    width_divisor: int  # the policy's width_divisor: 1 = the paper's network widths
+    lr: float  # Adam learning rate
+    aug_rotation_std_deg: float  # the policy's training-augmentation rotation std [deg]
+    # --- observations (ravens-record and the env) ---
+    heightmap_source: str  # "orthographic" (rendered) or "cameras" (fused from the three RGB-D cameras)
+    # --- evaluation (lerobot-eval) ---
+    val_episodes: int = 20  # validation seeds 5000+ choose the checkpoint
+    test_episodes: int = 100  # test seeds 1000+ score it
+    description: str = ""
+
+    def __post_init__(self):
+        if not self.eval_steps or max(self.eval_steps) > self.steps or min(self.eval_steps) < 1:
+            raise ValueError(f"Recipe {self.name}: eval_steps must be in 1..steps={self.steps}, got {self.eval_steps}")
+        if self.heightmap_source not in ("orthographic", "cameras"):
+            raise ValueError(f"Recipe {self.name}: heightmap_source must be 'orthographic' or 'cameras', "
+                             f"got {self.heightmap_source!r}")
+
+    @property
+    def save_every(self) -> int:
+        import math
+
+        return math.gcd(*self.eval_steps)
+
+    def train_overrides(self) -> dict:
+        """The recipe as lerobot-train config fields (dotted names, as on its command line)."""
+        return {"steps": self.steps, "batch_size": self.batch_size, "save_freq": self.save_every,
+                "policy.width_divisor": self.width_divisor, "policy.lr": self.lr,
+                "policy.aug_rotation_std_deg": self.aug_rotation_std_deg,
+                "env.heightmap_source": self.heightmap_source}  # fmt: skip
+
+
+RECIPES = {
+    # Chosen on validation seeds of block-insertion, place-red-in-green and align-box-corner
+    # (docs/benchmarks/sample_efficiency.md): 2000 steps beat 500-1000 on align-box-corner at 10
+    # demos, and a near-uniform rotation augmentation (std 180 deg) lifted block-insertion from
+    # 1 demo from 85 to 97. Roughly an hour of training per cell on one core of a 2-core CPU.
+    "cpu-v1": Recipe(
+        name="cpu-v1", steps=2000, eval_steps=(1000, 2000), batch_size=2, width_divisor=8, lr=3e-4,
+        aug_rotation_std_deg=180.0, heightmap_source="orthographic",
+        description="1/8-width networks, 2000 steps at batch 2, Adam lr 3e-4, rotation augmentation std 180 deg, "
+                    "orthographic heightmaps; checkpoints 1000 and 2000 validated on 20 episodes (seeds 5000+), "
+                    "the best tested on 100 (seeds 1000+)"),
+    # The paper's protocol (Ravens' train.py: 40k steps at batch 1, lr 1e-4, full-size networks).
+    "paper": Recipe(
+        name="paper", steps=40000, eval_steps=(1000, 2000, 5000, 10000, 20000, 40000), batch_size=1,
+        width_divisor=1, lr=1e-4, aug_rotation_std_deg=60.0, heightmap_source="cameras",
+        description="the paper's: full-size networks, 40k steps at batch 1, Adam lr 1e-4, rotation augmentation "
+                    "std 60 deg, camera heightmaps; checkpoints 1k-40k validated on 20 episodes, the best tested on 100"),
+}  # fmt: skip
