@@ -82,8 +82,8 @@ def card_description(root: str | Path) -> str:
 
 def build_card(root: str | Path, repo_id: str | None = None, tags: list[str] | None = None):
     """LeRobot's ``DatasetCard`` filled with this dataset's description."""
-    from lerobot.datasets.utils import create_lerobot_dataset_card
     from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
+    from lerobot.datasets.utils import create_lerobot_dataset_card
 
     meta = LeRobotDatasetMetadata(repo_id or "local/dataset", root=root)
     return create_lerobot_dataset_card(

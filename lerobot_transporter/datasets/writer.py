@@ -257,7 +257,7 @@ class DemoWriter:
         overwrite: bool = False,
         command: str | None = None,
         compat_keys: tuple[str, ...] | None = None,
-    ) -> "DemoWriter":
+    ) -> DemoWriter:
         """Create ``root`` or reopen it for appending.
 
         With ``compat_keys=None`` an existing dataset must have been created with exactly
@@ -342,7 +342,7 @@ class DemoWriter:
             )
 
     @classmethod
-    def _create(cls, root, repo_id, features, fingerprint, identity, command) -> "DemoWriter":
+    def _create(cls, root, repo_id, features, fingerprint, identity, command) -> DemoWriter:
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
         root.parent.mkdir(parents=True, exist_ok=True)

@@ -194,8 +194,8 @@ class RavensEnv(gym.Env):
         return bool(result.completed)
 
     def _observe(self) -> dict[str, Any]:
-        from . import cameras
         from ..fusion import reconstruct_heightmaps
+        from . import cameras
 
         client = self.world.client
         rng = self._noise_rng if self.camera_noise else None

@@ -20,8 +20,7 @@ import numpy as np
 import pybullet as p
 
 from ..geometry import quat_to_matrix
-from .assets import ensure_assets
-from .assets import ur5e as spec
+from .assets import ensure_assets, ur5e as spec
 from .kinematics import solve_tip_ik
 
 #: movej converges when every joint error is below this (rad), as in Ravens.

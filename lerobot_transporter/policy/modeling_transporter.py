@@ -29,8 +29,17 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from torch import Tensor
 
 from .configuration_transporter import ACTION_DIM, ACTION_KEY, TransporterConfig
-from .labels import (action_to_labels, image_transform_matrix, labels_to_action, perturb, se3_labels,
-                     se3_labels_to_action, transform_pixels, transform_yaw, warp_nearest)
+from .labels import (
+    action_to_labels,
+    image_transform_matrix,
+    labels_to_action,
+    perturb,
+    se3_labels,
+    se3_labels_to_action,
+    transform_pixels,
+    transform_yaw,
+    warp_nearest,
+)
 from .networks import SE3_DOFS, Attention, ResNet43_8s, Transport, TransportSE3, scaled_widths
 from .precision import fcn_dtype, guard_ambient_autocast
 

@@ -26,7 +26,7 @@ _log = logging.getLogger(__name__)
 NATIVE_BF16_FLAGS = ("amx_bf16", "avx512_bf16")
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def cpu_bf16_capability() -> tuple[bool, str]:
     """(native bfloat16 on this CPU, a short description of the capability) -- e.g.
     ``(True, "AMX-BF16")`` or ``(False, "AVX2 (no AMX-BF16 or AVX512-BF16)")``."""

@@ -311,7 +311,9 @@ class TeleopSession:
         try:
             r, c = float(row), float(col)
         except (TypeError, ValueError):
-            raise TeleopError(f"{what}: row and col must be numbers, got {row!r}, {col!r}", status=400, code="bad_input")
+            raise TeleopError(
+                f"{what}: row and col must be numbers, got {row!r}, {col!r}", status=400, code="bad_input"
+            ) from None
         if not (math.isfinite(r) and math.isfinite(c)):
             raise TeleopError(f"{what}: row and col must be finite numbers", status=400, code="bad_input")
         r, c = int(math.floor(r)), int(math.floor(c))
@@ -392,7 +394,9 @@ class TeleopSession:
         try:
             yaw = float(yaw_deg)
         except (TypeError, ValueError):
-            raise TeleopError(f"place: yaw must be a number of degrees, got {yaw_deg!r}", status=400, code="bad_input")
+            raise TeleopError(
+                f"place: yaw must be a number of degrees, got {yaw_deg!r}", status=400, code="bad_input"
+            ) from None
         if not math.isfinite(yaw):
             raise TeleopError("place: yaw must be finite", status=400, code="bad_input")
         yaw = (yaw + 180.0) % 360.0 - 180.0

@@ -37,8 +37,20 @@ from pathlib import Path
 import numpy as np
 
 from . import meshes
-from .urdf import Box, Collision, Cylinder, Inertial, Joint, Link, Material, Mesh, Robot, Visual
-from .urdf import matrix_to_rpy, rotation_z_to
+from .urdf import (
+    Box,
+    Collision,
+    Cylinder,
+    Inertial,
+    Joint,
+    Link,
+    Material,
+    Mesh,
+    Robot,
+    Visual,
+    matrix_to_rpy,
+    rotation_z_to,
+)
 
 PI = math.pi
 

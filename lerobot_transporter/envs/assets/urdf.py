@@ -154,7 +154,7 @@ class Inertial:
     iyz: float = 0.0
 
     @classmethod
-    def box(cls, mass: float, size: Sequence[float], xyz=(0.0, 0.0, 0.0), rpy=(0.0, 0.0, 0.0)) -> "Inertial":
+    def box(cls, mass: float, size: Sequence[float], xyz=(0.0, 0.0, 0.0), rpy=(0.0, 0.0, 0.0)) -> Inertial:
         """Solid box of ``size`` (m)."""
         x, y, z = (float(v) for v in size)
         k = mass / 12.0
@@ -163,13 +163,13 @@ class Inertial:
     @classmethod
     def cylinder(
         cls, mass: float, radius: float, length: float, xyz=(0.0, 0.0, 0.0), rpy=(0.0, 0.0, 0.0)
-    ) -> "Inertial":
+    ) -> Inertial:
         """Solid cylinder along the inertia frame's z axis."""
         side = mass * (3 * radius * radius + length * length) / 12.0
         return cls(mass, xyz, rpy, side, side, 0.5 * mass * radius * radius)
 
     @classmethod
-    def sphere(cls, mass: float, radius: float, xyz=(0.0, 0.0, 0.0)) -> "Inertial":
+    def sphere(cls, mass: float, radius: float, xyz=(0.0, 0.0, 0.0)) -> Inertial:
         i = 0.4 * mass * radius * radius
         return cls(mass, xyz, (0.0, 0.0, 0.0), i, i, i)
 

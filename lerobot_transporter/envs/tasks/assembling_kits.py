@@ -38,9 +38,9 @@ from __future__ import annotations
 import numpy as np
 
 from ... import geometry as g
+from ...schema import PIXEL_SIZE
 from ..assets import kit_shapes
 from ..assets.kit_shapes import SYMMETRY, TEST_IDS, TRAIN_IDS
-from ...schema import PIXEL_SIZE
 from .base import Goal, Task, rgba
 
 KIT_SIZE = (0.28, 0.20, 0.005)
