@@ -81,10 +81,10 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="markdown file, rewritten after every task")
     args = ap.parse_args(argv)
     command = "HF_HUB_OFFLINE=1 python benchmarks/record_speed.py " + " ".join(argv if argv is not None else sys.argv[1:])
-    from lerobot_transporter.datasets.recorder import record, seed_for
-
     # warm imports (lerobot, torch) so they are not charged to the first run
     import lerobot.datasets.lerobot_dataset  # noqa: F401
+
+    from lerobot_transporter.datasets.recorder import record, seed_for
 
     rows = []
     sims: dict = {}

@@ -48,7 +48,11 @@ def load_frames(root: Path, episodes: list[int]):
     import torch
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from lerobot_transporter.schema import FEATURE_ACTION as ACTION_KEY, FEATURE_COLOR as COLOR_KEY, FEATURE_HEIGHTMAP as HEIGHTMAP_KEY
+    from lerobot_transporter.schema import (
+        FEATURE_ACTION as ACTION_KEY,
+        FEATURE_COLOR as COLOR_KEY,
+        FEATURE_HEIGHTMAP as HEIGHTMAP_KEY,
+    )
 
     ds = LeRobotDataset("local/se3_probe", root=root, episodes=episodes)
     colors, heights, actions = [], [], []
@@ -90,7 +94,13 @@ def main(argv=None) -> int:
     from tqdm import tqdm
 
     from lerobot_transporter.policy import TransporterConfig, TransporterPolicy
-    from lerobot_transporter.policy.labels import perturb, se3_labels, se3_labels_to_action, se3_pose_errors, transform_yaw
+    from lerobot_transporter.policy.labels import (
+        perturb,
+        se3_labels,
+        se3_labels_to_action,
+        se3_pose_errors,
+        transform_yaw,
+    )
     from lerobot_transporter.policy.networks import SE3_DOFS
 
     torch.manual_seed(args.seed)

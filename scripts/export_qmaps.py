@@ -44,8 +44,8 @@ def main(argv: list[str] | None = None) -> int:
     import gymnasium as gym
     import torch
 
-    from lerobot_transporter.envs import gym_id
     from lerobot_transporter import geometry
+    from lerobot_transporter.envs import gym_id
     from lerobot_transporter.viz.export import qmap_panel, result_panel, save_png, stack_rows
     from lerobot_transporter.viz.qmaps import compute_qmaps_single
     from lerobot_transporter.viz.wrapper import load_policy, split_observation

@@ -248,7 +248,7 @@ def main():
         ("render_camera 640x480 + shadow", dict(shadow=True)),
         ("render_camera 640x480 seg + shadow (Ravens)", dict(segmentation=True, shadow=True)),
     ]:
-        print(f"{label:48s} {_time(lambda: render_camera(client, cfg, **kw), 5) * 1e3:7.1f} ms")
+        print(f"{label:48s} {_time(lambda kw=kw: render_camera(client, cfg, **kw), 5) * 1e3:7.1f} ms")
     flags_l = p.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX
     t = _time(lambda: p.getCameraImage(640, 480, view, proj, shadow=1, flags=flags_l, physicsClientId=client), 5)
     print(f"{'raw getCameraImage, Ravens flags (obj+link, shadow)':48s} {t * 1e3:7.1f} ms")
@@ -267,7 +267,7 @@ def main():
         ("render_orthographic_maps (no seg)", dict(segmentation=False)),
         ("render_orthographic_maps method='far'", dict(method="far")),
     ]:
-        print(f"{label:48s} {_time(lambda: render_orthographic_maps(client, **kw), 10) * 1e3:7.1f} ms")
+        print(f"{label:48s} {_time(lambda kw=kw: render_orthographic_maps(client, **kw), 10) * 1e3:7.1f} ms")
     p.disconnect(client)
 
 

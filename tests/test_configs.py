@@ -31,9 +31,9 @@ def test_committed_configs_are_generated(make_configs):
 
 def test_cpu_configs_carry_the_recipe_and_parse_as_lerobot_train_configs(make_configs):
     import draccus
-
     from lerobot.configs.train import TrainPipelineConfig
     from lerobot.utils.import_utils import register_third_party_plugins
+
     from lerobot_transporter.recipes import RECIPES
 
     register_third_party_plugins()

@@ -230,7 +230,6 @@ def test_kill_9_leaves_committed_episodes_readable_then_resume(tmp_path):
 
 def test_cli_card_and_push_stub(recorded, tmp_path, monkeypatch):
     """The Hub is not reachable here: HfApi and the card upload are replaced by recording stubs."""
-    import huggingface_hub
     from huggingface_hub import DatasetCard
 
     from lerobot_transporter.datasets import card, push
@@ -343,7 +342,7 @@ def test_interrupted_or_refused_episode_write_keeps_the_others(tmp_path, monkeyp
     w.add_episode(episodes[2], meta[2])
     bad = [dict(f) for f in episodes[3]]
     bad[0]["observation.heightmap"] = np.zeros((10, 10), np.float32)
-    with pytest.raises(Exception):
+    with pytest.raises(ValueError):
         w.add_episode(bad, meta[4])
     assert w.num_pending == 3
     assert w.commit() == 3

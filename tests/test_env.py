@@ -7,6 +7,7 @@ import pytest
 import lerobot_transporter.envs  # noqa: F401  (registers ravens/<task>)
 from lerobot_transporter.envs import TASKS, gym_id
 from lerobot_transporter.schema import InvalidActionError
+
 from _helpers import run_oracle
 
 BLOCK_TASKS = ["block-insertion", "block-insertion-translation", "block-insertion-sixdof"]

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from lerobot_transporter import geometry as g
-from lerobot_transporter.schema import BOUNDS, HEIGHTMAP_SHAPE, PIXEL_SIZE
+from lerobot_transporter.schema import HEIGHTMAP_SHAPE, PIXEL_SIZE
 
 
 def test_pixel_world_round_trip_every_corner_and_random():

@@ -188,7 +188,7 @@ def test_se3_labels_follow_the_se2_augmentation(frame):
     rng = np.random.default_rng(2)
     ps, shape, n = 0.0125, (80, 40), 12
     H, W = shape
-    for trial in range(10):
+    for _trial in range(10):
         action = random_actions(1, ps, shape, rng)
         a = float(rng.uniform(-math.pi, math.pi))
         trans = torch.tensor([[float(rng.normal(0, 3)), float(rng.normal(0, 3))]], dtype=torch.float64)

@@ -6,9 +6,8 @@ import pytest
 from lerobot_transporter import geometry as g
 from lerobot_transporter.envs.tasks.base import Goal, Task, object_points
 from lerobot_transporter.envs.tasks.block_insertion import BlockInsertion, BlockInsertionSixDof
+
 from _helpers import FakeEnv
-
-
 
 
 def _pose_goal(task, env, symmetry, target):
