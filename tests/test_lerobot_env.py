@@ -20,7 +20,7 @@ def test_discovery_registers_env_type_without_flags():
 
     assert "ravens" in EnvConfig.get_known_choices()
     cfg = make_env_config("ravens", task="block-insertion")
-    assert cfg.gym_id == "ravens/block-insertion"
+    assert cfg.gym_id == "ravens/block-insertion-v1"
     assert cfg.features_map["pixels/color"] == "observation.images.color"
 
 
@@ -109,7 +109,7 @@ def test_per_task_env_presets_parse_like_their_configs():
         assert type_name in EnvConfig.get_known_choices()
     cfg = draccus.parse(Cli, args=["--env.type=ravens_kitting", "--env.heightmap_source=orthographic"]).env
     assert isinstance(cfg, RavensEnvConfig) and cfg.type == "ravens_kitting"
-    assert cfg.task == "assembling-kits" and cfg.gym_id == "ravens/assembling-kits"
+    assert cfg.task == "assembling-kits" and cfg.gym_id == "ravens/assembling-kits-v1"
     assert cfg.heightmap_source == "orthographic" and cfg.gym_kwargs["mode"] == "test"
     with pytest.raises(ValueError, match=r"ravens_kitting.*'assembling-kits'.*ravens_block_insertion"):
         make_env_config("ravens_kitting", task="block-insertion")

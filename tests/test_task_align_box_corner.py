@@ -13,7 +13,7 @@ from lerobot_transporter.envs.tasks.align_box_corner import (
     marker_boxes,
 )
 
-TASK = "ravens/align-box-corner"
+TASK = "ravens/align-box-corner-v1"
 
 
 @pytest.fixture(scope="module")

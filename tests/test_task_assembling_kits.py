@@ -114,7 +114,7 @@ def test_same_seed_same_scene_and_test_mode_uses_test_shapes():
 
     states = []
     for _ in range(2):
-        env = gym.make("ravens/assembling-kits", heightmap_source="orthographic", mode="test")
+        env = gym.make("ravens/assembling-kits-v1", heightmap_source="orthographic", mode="test")
         obs, info = env.reset(seed=7)
         assert set(env.unwrapped.ravens_task.shapes) <= set(range(14, 20))
         states.append((obs["heightmap"].copy(), info["object_poses"].copy()))

@@ -20,7 +20,7 @@ from lerobot_transporter.envs.tasks.manipulating_rope import (
     square_bars,
 )
 
-TASK = "ravens/manipulating-rope"
+TASK = "ravens/manipulating-rope-v1"
 IDENT = np.array([0.0, 0.0, 0.0, 1.0])
 SQUARE = (np.array([0.5, 0.1, 0.0]), g.quat_from_yaw(0.4))
 

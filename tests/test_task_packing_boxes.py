@@ -81,7 +81,7 @@ def test_same_seed_same_scene():
 
     states = []
     for _ in range(2):
-        env = gym.make("ravens/packing-boxes", heightmap_source="orthographic")
+        env = gym.make("ravens/packing-boxes-v1", heightmap_source="orthographic")
         obs, info = env.reset(seed=11)
         states.append((obs["heightmap"].copy(), info["object_poses"].copy(), info["object_mask"].sum()))
         env.close()

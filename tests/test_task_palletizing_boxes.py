@@ -19,7 +19,7 @@ from lerobot_transporter.envs.tasks.palletizing_boxes import (
     stack_layout,
 )
 
-TASK = "ravens/palletizing-boxes"
+TASK = "ravens/palletizing-boxes-v1"
 IDENT = np.array([0.0, 0.0, 0.0, 1.0])
 
 

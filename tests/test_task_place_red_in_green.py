@@ -10,7 +10,7 @@ from lerobot_transporter import geometry as g
 from lerobot_transporter.envs.assets import bowl, meshes
 from lerobot_transporter.envs.tasks.place_red_in_green import N_DISTRACTORS, PlaceRedInGreen
 
-TASK = "ravens/place-red-in-green"
+TASK = "ravens/place-red-in-green-v1"
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,7 @@ from lerobot_transporter.envs.tasks.stack_block_pyramid import (
     pyramid_targets,
 )
 
-TASK = "ravens/stack-block-pyramid"
+TASK = "ravens/stack-block-pyramid-v1"
 
 
 @pytest.fixture(scope="module")

@@ -19,7 +19,7 @@ from lerobot_transporter.envs.tasks.sweeping_piles import (
 )
 from _helpers import FakeEnv
 
-TASK = "ravens/sweeping-piles"
+TASK = "ravens/sweeping-piles-v1"
 ZONE = (np.array([0.5, -0.25, 0.0]), g.quat_from_yaw(0.3))
 
 

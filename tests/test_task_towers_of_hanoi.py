@@ -77,7 +77,7 @@ def test_same_seed_same_scene():
 
     states = []
     for _ in range(2):
-        env = gym.make("ravens/towers-of-hanoi", heightmap_source="orthographic")
+        env = gym.make("ravens/towers-of-hanoi-v1", heightmap_source="orthographic")
         obs, info = env.reset(seed=5)
         states.append((obs["heightmap"].copy(), info["object_poses"].copy()))
         env.close()

@@ -1,12 +1,19 @@
 """Ravens in PyBullet: simulator core, tasks and the gymnasium env.
 
-Importing this package registers one gymnasium id per task, ``ravens/<task>`` (for
-example ``ravens/block-insertion``), with the task's ``max_steps`` as the ``TimeLimit``.
-It imports neither pybullet nor torch; the simulator loads when an env is built::
+Importing this package registers one versioned gymnasium id per task,
+``ravens/<task>-v<ENV_VERSION>`` (for example ``ravens/block-insertion-v1``), with the task's
+``max_steps`` as the ``TimeLimit``. The unversioned name (``ravens/block-insertion``) stays an
+alias: gymnasium resolves it to the latest version (and says so in a warning). It imports
+neither pybullet nor torch; the simulator loads when an env is built::
 
     import gymnasium as gym
     import lerobot_transporter.envs  # registers the ids
-    env = gym.make("ravens/block-insertion")
+    env = gym.make("ravens/block-insertion-v1")
+
+Version history (every task):
+
+* v1: the first release: the tasks, oracles and rewards of the Ravens repository
+  (google-research/ravens, ``ravens/tasks/*.py``) in this project's simulator.
 """
 
 from __future__ import annotations
@@ -16,6 +23,9 @@ import gymnasium as gym
 from .tasks import TASKS, get_task_class
 
 GYM_NAMESPACE = "ravens"
+#: Version of every registered id (``ravens/<task>-v1``); bump it when a task's dynamics,
+#: observations, rewards or episode end change in a way that changes scores.
+ENV_VERSION = 1
 #: The env factory: a RavensEnv, wrapped for rerun logging only when LEROBOT_TRANSPORTER_RERUN is set.
 ENTRY_POINT = "lerobot_transporter.viz.wrapper:make_ravens_env"
 
@@ -39,8 +49,8 @@ TASK_SHORT_NAMES = {
 
 
 def gym_id(task: str) -> str:
-    """The gymnasium id of a task: ``ravens/<task>``."""
-    return f"{GYM_NAMESPACE}/{task}"
+    """The gymnasium id of a task: ``ravens/<task>-v<ENV_VERSION>``."""
+    return f"{GYM_NAMESPACE}/{task}-v{ENV_VERSION}"
 
 
 def register_envs() -> None:
@@ -54,4 +64,4 @@ def register_envs() -> None:
 
 register_envs()
 
-__all__ = ["TASKS", "TASK_SHORT_NAMES", "get_task_class", "gym_id", "register_envs", "GYM_NAMESPACE"]
+__all__ = ["TASKS", "TASK_SHORT_NAMES", "get_task_class", "gym_id", "register_envs", "GYM_NAMESPACE", "ENV_VERSION"]
