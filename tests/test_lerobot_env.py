@@ -29,7 +29,6 @@ def test_cli_parsing_of_env_type_and_task():
     from dataclasses import dataclass
 
     import draccus
-
     from lerobot.envs.configs import EnvConfig
 
     @dataclass
@@ -93,8 +92,8 @@ def test_per_task_env_presets_parse_like_their_configs():
     from pathlib import Path
 
     import draccus
-
     from lerobot.envs.configs import EnvConfig
+
     from lerobot_transporter.envs import TASKS
     from lerobot_transporter.envs.configuration_ravens import TASK_ENV_TYPES, RavensEnvConfig
 
@@ -104,7 +103,7 @@ def test_per_task_env_presets_parse_like_their_configs():
 
     assert set(TASK_ENV_TYPES) == set(TASKS)
     configs = Path(__file__).resolve().parent.parent / "configs"
-    for task, type_name in TASK_ENV_TYPES.items():
+    for type_name in TASK_ENV_TYPES.values():
         assert (configs / f"{type_name}.json").is_file(), type_name
         assert type_name in EnvConfig.get_known_choices()
     cfg = draccus.parse(Cli, args=["--env.type=ravens_kitting", "--env.heightmap_source=orthographic"]).env

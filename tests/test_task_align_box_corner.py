@@ -5,13 +5,14 @@ import numpy as np
 import pytest
 
 import lerobot_transporter.envs  # noqa: F401  (registers ravens/<task>)
-from _helpers import SceneEnv, oracle_failures, run_oracle, scene_state
 from lerobot_transporter import geometry as g
 from lerobot_transporter.envs.tasks.align_box_corner import (
     AlignBoxCorner,
     corner_targets,
     marker_boxes,
 )
+
+from _helpers import SceneEnv, oracle_failures, run_oracle, scene_state
 
 TASK = "ravens/align-box-corner-v1"
 

@@ -6,13 +6,10 @@ import numpy as np
 import pytest
 
 from lerobot_transporter import geometry as g
-from lerobot_transporter.envs.assets import kit_shapes as ks
-from lerobot_transporter.envs.assets import meshes
+from lerobot_transporter.envs.assets import kit_shapes as ks, meshes
 from lerobot_transporter.envs.tasks.assembling_kits import AssemblingKits, fold_yaw_towards
+
 from _helpers import FakeEnv, oracle_total
-
-
-
 
 HOLES = [(np.array([0.4 + 0.09 * k, 0.1, 0.012]), g.quat_from_yaw(0.3 * k)) for k in range(5)]
 
@@ -88,7 +85,7 @@ def test_meshes_watertight_and_convex_pieces_cover_the_shape(shape_id):
         d = np.roll(q, -1, axis=0) - q
         cross = d[:, 0] * np.roll(d[:, 1], -1) - d[:, 1] * np.roll(d[:, 0], -1)
         assert (cross > -1e-12).all()  # convex, counter-clockwise
-    for v, f in ks.part_meshes(outline, holes, ks.KIT_OBJECT_HEIGHT):
+    for _v, f in ks.part_meshes(outline, holes, ks.KIT_OBJECT_HEIGHT):
         assert meshes.is_watertight(f)
     size = outline.max(axis=0) - outline.min(axis=0)
     assert 0.03 < size.max() <= 0.0751  # about 6 cm across (25 units at most)

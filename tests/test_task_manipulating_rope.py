@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 import lerobot_transporter.envs  # noqa: F401  (registers ravens/<task>)
-from _helpers import FakeEnv, run_oracle
 from lerobot_transporter import geometry as g
 from lerobot_transporter.envs.tasks.base import Goal
 from lerobot_transporter.envs.tasks.manipulating_rope import (
@@ -19,6 +18,8 @@ from lerobot_transporter.envs.tasks.manipulating_rope import (
     rope_targets,
     square_bars,
 )
+
+from _helpers import FakeEnv, run_oracle
 
 TASK = "ravens/manipulating-rope-v1"
 IDENT = np.array([0.0, 0.0, 0.0, 1.0])
@@ -37,7 +38,7 @@ def test_rope_constants_and_targets_along_the_open_side():
     np.testing.assert_allclose(np.diff(local[:, 0]), -BEAD_SPACING, atol=1e-9)
     assert local[0, 0] == pytest.approx(ROPE_LENGTH / 2 - BEAD_SPACING / 2)
     # the three bars close the other sides: none lies on the open side
-    for (sx, sy, sz), (ox, oy, oz) in square_bars():
+    for (sx, sy, sz), (_ox, oy, _oz) in square_bars():
         assert oy + sy / 2 <= ROPE_LENGTH / 2 + 1e-9 and sz == pytest.approx(0.001)
         assert not (sx > 0.2 and oy > 0)
 

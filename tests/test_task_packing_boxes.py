@@ -5,9 +5,8 @@ import pytest
 
 from lerobot_transporter import geometry as g
 from lerobot_transporter.envs.tasks.packing_boxes import MARGIN, MIN_OBJECT_DIM, PackingBoxes, kd_split
+
 from _helpers import FakeEnv, oracle_total
-
-
 
 
 @pytest.mark.parametrize("seed", range(20))
@@ -16,7 +15,7 @@ def test_kd_split_partitions_the_container(seed):
     sx, sy = rng.uniform(0.05, 0.3, size=2)
     lo, hi = np.array([MARGIN, MARGIN, 0.0]), np.array([sx - MARGIN, sy - MARGIN, 0.05])
     leaves = kd_split(rng, lo, hi)
-    sizes = np.array([h - l for l, h in leaves])
+    sizes = np.array([high - low for low, high in leaves])
     assert (sizes[:, 2] == 0.05).all()
     assert (sizes[:, :2] <= 2 * MIN_OBJECT_DIM + 1e-12).all()
     if len(leaves) > 1:  # every cut leaves at least 5 cm minus half the gap on each side

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 import lerobot_transporter.envs  # noqa: F401  (registers ravens/<task>)
-from _helpers import FakeEnv, run_oracle
 from lerobot_transporter import geometry as g
 from lerobot_transporter.envs.tasks.base import Goal, object_points
 from lerobot_transporter.envs.tasks.palletizing_boxes import (
@@ -18,6 +17,8 @@ from lerobot_transporter.envs.tasks.palletizing_boxes import (
     pallet_boxes,
     stack_layout,
 )
+
+from _helpers import FakeEnv, run_oracle
 
 TASK = "ravens/palletizing-boxes-v1"
 IDENT = np.array([0.0, 0.0, 0.0, 1.0])

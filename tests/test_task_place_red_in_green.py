@@ -5,10 +5,11 @@ import numpy as np
 import pytest
 
 import lerobot_transporter.envs  # noqa: F401  (registers ravens/<task>)
-from _helpers import SceneEnv, oracle_failures, run_oracle, scene_state
 from lerobot_transporter import geometry as g
 from lerobot_transporter.envs.assets import bowl, meshes
 from lerobot_transporter.envs.tasks.place_red_in_green import N_DISTRACTORS, PlaceRedInGreen
+
+from _helpers import SceneEnv, oracle_failures, run_oracle, scene_state
 
 TASK = "ravens/place-red-in-green-v1"
 

@@ -5,13 +5,14 @@ import numpy as np
 import pytest
 
 import lerobot_transporter.envs  # noqa: F401  (registers ravens/<task>)
-from _helpers import SceneEnv, oracle_failures, scene_state
 from lerobot_transporter import geometry as g
 from lerobot_transporter.envs.tasks.stack_block_pyramid import (
     BLOCK_COLORS,
     StackBlockPyramid,
     pyramid_targets,
 )
+
+from _helpers import SceneEnv, oracle_failures, scene_state
 
 TASK = "ravens/stack-block-pyramid-v1"
 

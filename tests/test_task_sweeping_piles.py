@@ -17,6 +17,7 @@ from lerobot_transporter.envs.tasks.sweeping_piles import (
     SweepingPiles,
     zone_bars,
 )
+
 from _helpers import FakeEnv
 
 TASK = "ravens/sweeping-piles-v1"

@@ -5,10 +5,8 @@ import pytest
 
 from lerobot_transporter import geometry as g
 from lerobot_transporter.envs.tasks.towers_of_hanoi import TowersOfHanoi, hanoi_moves
+
 from _helpers import FakeEnv, oracle_total
-
-
-
 
 PEGS = [(np.array([0.5, y, 0.015]), g.quat_from_yaw(0.0)) for y in (-0.12, 0.0, 0.12)]
 DISKS = [10, 11, 12]
