@@ -100,7 +100,7 @@ class TransporterConfig(PreTrainedConfig):
             axes -- the tilt of the target alone, which the place features can see. "yaw":
             the original code's Euler split ``R = Rz(yaw) Ry(pitch) Rx(roll)``, whose roll and
             pitch are in the place-yaw frame and so also depend on the object's yaw at the
-            pick, which the rotated query crop hides (README, SE(3) placing).
+            pick, which the rotated query crop hides (docs/notes/se3_placing.md).
         se3_separate_networks: True (default): the regression has its own key / query FCNs with
             se3_channels outputs, beside the SE(2) transport's transport_channels ones, as in
             the paper's evaluated model ("both the classification loss and the regression loss
@@ -128,7 +128,7 @@ class TransporterConfig(PreTrainedConfig):
         se3_lr: Adam learning rate of the parameters only the regression uses (the per-DoF
             MLPs and, with se3_separate_networks, its key / query FCNs) [-]; None (default):
             ``lr``. The regression learns tilt at 1e-4 while the SE(2) transport learns faster
-            at 3e-4 on short schedules (README, sample efficiency), so e.g. lr=3e-4, se3_lr=1e-4.
+            at 3e-4 on short schedules (docs/benchmarks/sample_efficiency.md), so e.g. lr=3e-4, se3_lr=1e-4.
 
     Training
         augment: random SE(2) augmentation of image and labels inside ``forward`` (Ravens

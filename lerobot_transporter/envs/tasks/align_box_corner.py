@@ -20,7 +20,7 @@ Deliberate choices:
 * **Collision under the visual.** Ravens' marker template keeps its two 1 mm collision
   boxes at fixed offsets (0.025, 0) and (0, 0.025), i.e. inside the box's target
   footprint for most sizes, where a placed box rests on them tilted. Ours collides exactly
-  where it is drawn (a choice of this project; README, "Simulator"): the bars lie outside the target footprint.
+  where it is drawn (a choice of this project; docs/envs.md, "Simulator"): the bars lie outside the target footprint.
 * Randomness in Ravens' order: box size, marker pose, box pose, box shade.
 """
 
