@@ -12,7 +12,6 @@ import pytest
 from _helpers import load_benchmark
 
 
-
 @pytest.fixture(scope="module")
 def se():
     return load_benchmark("sample_efficiency")

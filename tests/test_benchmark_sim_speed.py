@@ -11,7 +11,6 @@ import pytest
 from _helpers import load_benchmark
 
 
-
 @pytest.fixture(scope="module")
 def ss():
     return load_benchmark("sim_speed")

@@ -1,0 +1,199 @@
+"""Why a trained policy loses reward: which step of an episode fails, and how.
+
+Runs a checkpoint on test episodes (seeds 1000+, the env's test split, as ``lerobot-eval``) and
+classifies every step by what happened:
+
+* ``rewarded``: the step raised the total reward;
+* ``refused``: the action was outside the workspace (a no-op step);
+* ``pick missed``: no movable object under the pick point (the suction has nothing to lift);
+* ``place wrong``: the pick was on an object but the step earned nothing (placed off target,
+  or on the wrong target, or knocked something over).
+
+Beside it, for the first action of each episode (the one state the policy and the oracle share),
+the distance of the policy's pick and place from the oracle's, and its place yaw error, as the
+paper's appendix measures pose errors.
+
+    python benchmarks/failure_analysis.py --checkpoint outputs/sample_efficiency/towers-of-hanoi/n10_rot180/train/checkpoints/002000/pretrained_model \\
+        --task towers-of-hanoi --episodes 20 --out benchmarks/results/failures_towers-of-hanoi_n10.md
+
+With a push task (sweeping-piles) every step is a push: "pick missed" does not apply and is
+never counted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+from collections import Counter, defaultdict
+from pathlib import Path
+
+OUTCOMES = ("rewarded", "refused", "pick missed", "place wrong")
+
+
+def classify(reward: float, action_error: str, pick_on_object: bool | None) -> str:
+    """One step's outcome (see the module docstring); ``pick_on_object`` None = a push task."""
+    if reward > 1e-6:
+        return "rewarded"
+    if action_error:
+        return "refused"
+    if pick_on_object is False:
+        return "pick missed"
+    return "place wrong"
+
+
+#: Pixels around a pick point searched for an object: the suction cup's radius (about 1 cm) at
+#: 3.125 mm per pixel, so a pick on an object's edge counts as on it.
+PICK_RADIUS_PX = 3
+
+
+def bodies_near(segmentation, bounds, pixel_size, xy, radius: int = PICK_RADIUS_PX) -> set[int]:
+    """The body ids the top-down segmentation shows within ``radius`` pixels of world point ``xy``
+    (empty off the map)."""
+    from lerobot_transporter.geometry import xyz_to_pix
+
+    row, col = xyz_to_pix(xy, bounds=bounds, pixel_size=pixel_size, clip=False)
+    h, w = segmentation.shape
+    r0, r1, c0, c1 = max(row - radius, 0), min(row + radius + 1, h), max(col - radius, 0), min(col + radius + 1, w)
+    if r0 >= r1 or c0 >= c1:
+        return set()
+    return {int(b) for b in set(segmentation[r0:r1, c0:c1].ravel().tolist())}
+
+
+def summarize(episodes: list[dict]) -> dict:
+    """Per step index: how many episodes reached it and each outcome's count; first-action errors."""
+    by_step: dict[int, Counter] = defaultdict(Counter)
+    for ep in episodes:
+        for k, outcome in enumerate(ep["outcomes"]):
+            by_step[k][outcome] += 1
+    firsts = [ep["first"] for ep in episodes if ep.get("first")]
+
+    def med(key):
+        vals = [f[key] for f in firsts if f.get(key) is not None]
+        return None if not vals else round(statistics.median(vals), 1)
+
+    total = Counter(o for ep in episodes for o in ep["outcomes"])
+    return {
+        "episodes": len(episodes),
+        "mean_total_reward": round(statistics.fmean(ep["total_reward"] for ep in episodes), 4) if episodes else None,
+        "completed": sum(ep["total_reward"] > 0.99 for ep in episodes),
+        "outcomes": {o: total.get(o, 0) for o in OUTCOMES},
+        "by_step": {k: {o: c.get(o, 0) for o in OUTCOMES} for k, c in sorted(by_step.items())},
+        "first_action": {"pick_error_mm": med("pick_error_mm"), "place_error_mm": med("place_error_mm"),
+                         "place_yaw_error_deg": med("place_yaw_error_deg"),
+                         "same_object_as_oracle": sum(bool(f.get("same_object")) for f in firsts)},
+    }  # fmt: skip
+
+
+def run_episodes(args) -> list[dict]:
+    import gymnasium as gym
+    import numpy as np
+    import torch
+
+    from lerobot_transporter.envs import gym_id
+    from lerobot_transporter.envs.tasks.base import TASK_BOUNDS
+    from lerobot_transporter.geometry import yaw_from_quat
+    from lerobot_transporter.schema import PIXEL_SIZE, decode_action
+    from lerobot_transporter.viz.qmaps import observation_batch
+    from lerobot_transporter.viz.wrapper import load_policy, split_observation
+
+    policy = load_policy(str(args.checkpoint), device=args.device)
+    env = gym.make(gym_id(args.task), heightmap_source=args.heightmap_source, mode="test")
+    push = env.unwrapped.ravens_task.primitive == "push"
+    episodes = []
+    try:
+        for i in range(args.episodes):
+            obs, info = env.reset(seed=args.seed + i)
+            policy.reset()
+            ep = {"seed": args.seed + i, "outcomes": [], "first": None, "total_reward": 0.0}
+            done = False
+            while not done:
+                u = env.unwrapped
+                color, height, _, _ = split_observation(obs)
+                with torch.no_grad():
+                    action = policy.select_action(observation_batch(policy, color, height))[0].cpu().numpy()
+                pick, place = decode_action(action)
+                seg = u.render_oracle()[2]
+                movable = set(u.world.movable_bodies())
+                under = bodies_near(seg, TASK_BOUNDS, PIXEL_SIZE, pick.position[:2]) & movable
+                on_object = None if push else bool(under)
+                if ep["first"] is None:
+                    oracle = u.oracle_action()
+                    if oracle is not None:
+                        o_pick, o_place = decode_action(np.asarray(oracle))
+                        yaw = abs(math.remainder(yaw_from_quat(place.quaternion) - yaw_from_quat(o_place.quaternion),
+                                                 2 * math.pi))
+                        ep["first"] = {
+                            "pick_error_mm": 1000 * float(np.linalg.norm(pick.position[:2] - o_pick.position[:2])),
+                            "place_error_mm": 1000 * float(np.linalg.norm(place.position[:2] - o_place.position[:2])),
+                            "place_yaw_error_deg": math.degrees(yaw),
+                            "same_object": bool(under & bodies_near(seg, TASK_BOUNDS, PIXEL_SIZE, o_pick.position[:2])),
+                        }  # fmt: skip
+                obs, reward, terminated, truncated, info = env.step(action)
+                ep["outcomes"].append(classify(reward, info.get("action_error", ""), on_object))
+                done = terminated or truncated
+            ep["total_reward"] = float(info["total_reward"])
+            episodes.append(ep)
+            print(json.dumps(ep), flush=True)
+    finally:
+        env.close()
+    return episodes
+
+
+def markdown(summary: dict, args, cpu: str) -> str:
+    f = summary["first_action"]
+    lines = [f"# Failure analysis: {args.task}", "",
+             f"`{args.command}`", "",
+             f"Checkpoint `{args.checkpoint}`; {summary['episodes']} test episodes (seeds {args.seed}+, "
+             f"{args.heightmap_source} heightmaps); CPU: {cpu}.", "",
+             f"Mean total reward {100 * summary['mean_total_reward']:.1f}, {summary['completed']} of "
+             f"{summary['episodes']} episodes completed.", "",
+             "| step | episodes | " + " | ".join(OUTCOMES) + " |", "|---" * (2 + len(OUTCOMES)) + "|"]  # fmt: skip
+    for k, c in summary["by_step"].items():
+        lines.append(f"| {int(k) + 1} | {sum(c.values())} | " + " | ".join(str(c[o]) for o in OUTCOMES) + " |")
+    lines.append("| all | " + str(sum(summary["outcomes"].values())) + " | "
+                 + " | ".join(str(summary["outcomes"][o]) for o in OUTCOMES) + " |")
+    lines += ["", f"First action against the oracle's (medians): pick {f['pick_error_mm']} mm, place "
+              f"{f['place_error_mm']} mm, place yaw {f['place_yaw_error_deg']} deg; the pick is on the oracle's "
+              f"object in {f['same_object_as_oracle']} of {summary['episodes']} episodes (multi-object tasks "
+              "have several right picks, so a different object is not by itself an error).", ""]
+    return "\n".join(lines)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--checkpoint", type=Path, required=True, help="a pretrained_model directory")
+    ap.add_argument("--task", required=True)
+    ap.add_argument("--episodes", type=int, default=20)
+    ap.add_argument("--seed", type=int, default=1000, help="first test seed (lerobot-eval's)")
+    ap.add_argument("--heightmap-source", default="orthographic", choices=["cameras", "orthographic"])
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--out", type=Path, default=None, help="markdown report (a .json with every episode beside it)")
+    return ap
+
+
+def main(argv=None) -> None:
+    import sys
+
+    from lerobot_transporter.machine import cpu_model
+
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    if args.episodes < 1:
+        ap.error(f"--episodes: expected at least 1, got {args.episodes}")
+    if not (args.checkpoint / "config.json").is_file():
+        ap.error(f"--checkpoint: {args.checkpoint} has no config.json (expected a pretrained_model directory)")
+    args.command = "python benchmarks/failure_analysis.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    episodes = run_episodes(args)
+    summary = summarize(episodes)
+    text = markdown(summary, args, cpu_model())
+    print(text)
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text)
+        args.out.with_suffix(".json").write_text(json.dumps({"summary": summary, "episodes": episodes}, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,68 @@
+"""benchmarks/failure_analysis.py: each step is classified by what happened, the pick search
+covers the suction cup's radius, the summary counts per step, and a run end to end on one episode
+with an untrained policy writes its report."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from _helpers import load_benchmark
+
+
+@pytest.fixture(scope="module")
+def fa():
+    return load_benchmark("failure_analysis")
+
+
+def test_outcomes(fa):
+    assert fa.classify(0.5, "", True) == "rewarded"
+    assert fa.classify(0.0, "pick outside the workspace", None) == "refused"
+    assert fa.classify(0.0, "", False) == "pick missed"
+    assert fa.classify(0.0, "", True) == "place wrong"
+    assert fa.classify(0.0, "", None) == "place wrong"  # a push that earned nothing
+
+
+def test_bodies_near_searches_the_cup_radius_and_stays_on_the_map(fa):
+    bounds = np.array([[0.0, 0.5], [0.0, 1.0], [0.0, 0.3]])
+    seg = np.zeros((320, 160), np.int32)
+    seg[100, 50] = 7  # one pixel of body 7 at (row 100, col 50) = (x 0.15625, y 0.3125)
+    px = 0.003125
+    assert fa.bodies_near(seg, bounds, px, (50 * px, 100 * px)) == {0, 7}
+    assert 7 in fa.bodies_near(seg, bounds, px, (53 * px, 100 * px))  # 3 px off: still under the cup
+    assert 7 not in fa.bodies_near(seg, bounds, px, (54 * px, 100 * px))
+    assert fa.bodies_near(seg, bounds, px, (-1.0, -1.0)) == set()
+
+
+def test_summary_counts_by_step(fa):
+    eps = [{"outcomes": ["rewarded", "place wrong", "rewarded"], "total_reward": 1.0,
+            "first": {"pick_error_mm": 10.0, "place_error_mm": 30.0, "place_yaw_error_deg": 5.0, "same_object": True}},
+           {"outcomes": ["pick missed", "refused"], "total_reward": 0.0,
+            "first": {"pick_error_mm": 50.0, "place_error_mm": 70.0, "place_yaw_error_deg": 15.0, "same_object": False}}]
+    s = fa.summarize(eps)
+    assert s["completed"] == 1 and s["mean_total_reward"] == 0.5
+    assert s["by_step"][0] == {"rewarded": 1, "refused": 0, "pick missed": 1, "place wrong": 0}
+    assert s["by_step"][2] == {"rewarded": 1, "refused": 0, "pick missed": 0, "place wrong": 0}
+    assert s["outcomes"] == {"rewarded": 2, "refused": 1, "pick missed": 1, "place wrong": 1}
+    assert s["first_action"] == {"pick_error_mm": 30.0, "place_error_mm": 50.0, "place_yaw_error_deg": 10.0,
+                                 "same_object_as_oracle": 1}
+
+
+def test_one_episode_end_to_end(fa, tmp_path):
+    pytest.importorskip("lerobot")
+    from lerobot_transporter.policy.configuration_transporter import TransporterConfig
+    from lerobot_transporter.policy.modeling_transporter import TransporterPolicy
+
+    ckpt = tmp_path / "pretrained_model"
+    TransporterPolicy(TransporterConfig(width_divisor=16)).save_pretrained(ckpt)
+    out = tmp_path / "failures.md"
+    fa.main(["--checkpoint", str(ckpt), "--task", "block-insertion", "--episodes", "1", "--out", str(out)])
+    report = json.loads(out.with_suffix(".json").read_text())
+    (ep,) = report["episodes"]
+    assert ep["seed"] == 1000 and 1 <= len(ep["outcomes"]) <= 3 and ep["first"] is not None
+    assert sum(report["summary"]["outcomes"].values()) == len(ep["outcomes"])
+    assert "| step | episodes | rewarded | refused | pick missed | place wrong |" in out.read_text()
+    with pytest.raises(SystemExit):
+        fa.main(["--checkpoint", str(tmp_path), "--task", "block-insertion"])  # no config.json there
