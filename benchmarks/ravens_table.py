@@ -278,7 +278,8 @@ def doc_page(data: dict) -> str:
              "(Huang et al., RSS 2022, Table I); GR-ConvNet v2 inside the Transporter (Kumra et al., Sensors "
              "2022, Table 9); CLIPort without language (Shridhar et al., CoRL 2021, Table 6, scored on its "
              "validation episodes, so optimistic against a separate test set). All of them report one run per "
-             "cell.", ""]  # fmt: skip
+             "cell.", "",
+             "How the CPU recipe was chosen: [docs/notes/cpu_recipe.md](../notes/cpu_recipe.md).", ""]  # fmt: skip
     for name, r in data["recipes"].items():
         cmd = f"python benchmarks/ravens_table.py run --recipe {name} --tasks <task> --demos <n> --seeds <seed>"
         lines += [f"## Recipe `{name}`", "", r["description"] + ".", "", "```bash", cmd, "```", "",
