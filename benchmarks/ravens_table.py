@@ -283,12 +283,87 @@ def doc_page(data: dict) -> str:
     for name, r in data["recipes"].items():
         cmd = f"python benchmarks/ravens_table.py run --recipe {name} --tasks <task> --demos <n> --seeds <seed>"
         lines += [f"## Recipe `{name}`", "", r["description"] + ".", "", "```bash", cmd, "```", "",
-                  *summary_table(data, name, DEMO_COUNTS), "", "Every run:", "", *detail_table(data, name), ""]
+                  *summary_table(data, name, DEMO_COUNTS), "", "Every run:", "", *detail_table(data, name), "",
+                  *failure_section(data, name)]
         missing = missing_cells(data, name)
         if missing:
             lines += ["Not run yet (1/10/100 demos): "
                       + ", ".join(f"{t} x{n}" for t, n in missing) + ".", ""]
     return "\n".join(lines)
+
+
+FAILURES = ROOT / "benchmarks" / "results" / "failures"
+#: A cell this many points (x100) or more below the paper's gets a failure analysis.
+TRAILING = 10.0
+
+
+def failure_path(row: dict, root: Path = FAILURES) -> Path:
+    return root / f"{row['recipe']}_{row['task']}_n{row['demos']}_seed{row['seed']}.json"
+
+
+def trailing(row: dict) -> bool:
+    paper = published("TN", row["task"], row["demos"])
+    return paper is not None and 100 * row["test"] < paper - TRAILING
+
+
+def failure_paragraph(row: dict, analysis: dict) -> str:
+    """What the analysis measured, in one paragraph: the score on its episodes, how the steps
+    ended (and at which step most episodes stopped earning), and the first action's errors."""
+    s = analysis["summary"]
+    steps = sum(s["outcomes"].values())
+    share = {o: (100 * c / steps if steps else 0.0) for o, c in s["outcomes"].items()}
+    worst = max(s["by_step"].items(), key=lambda kv: sum(v for o, v in kv[1].items() if o != "rewarded"),
+                default=None)
+    f = s["first_action"]
+    text = (f"**{row['task']}, {row['demos']} demos (seed {row['seed']}):** {100 * row['test']:.1f} against the "
+            f"paper's {published('TN', row['task'], row['demos']):g}. On {s['episodes']} test episodes "
+            f"(seeds 1000+; score {100 * s['mean_total_reward']:.1f}, {s['completed']} completed) the policy took "
+            f"{steps} steps: {share['rewarded']:.0f}% earned reward, {share['pick missed']:.0f}% picked where no "
+            f"object was, {share['place wrong']:.0f}% picked an object but earned nothing, "
+            f"{share['refused']:.0f}% were outside the workspace.")
+    if worst is not None:
+        k, c = worst
+        text += (f" Most unrewarded steps are step {int(k) + 1} ({sum(v for o, v in c.items() if o != 'rewarded')} of "
+                 f"{sum(c.values())} episodes that reached it).")
+    if f.get("pick_error_mm") is not None:
+        text += (f" First action against the oracle's (medians): pick {f['pick_error_mm']} mm, place "
+                 f"{f['place_error_mm']} mm, place yaw {f['place_yaw_error_deg']} deg off.")
+    return text + f" (`{analysis.get('command', 'benchmarks/failure_analysis.py')}`)"
+
+
+def failure_section(data: dict, recipe: str, root: Path = FAILURES) -> list[str]:
+    rows = [r for r in data["cells"] if r["recipe"] == recipe and trailing(r)]
+    if not rows:
+        return []
+    lines = [f"### Where `{recipe}` trails the paper by more than {TRAILING:g} points", ""]
+    for r in rows:
+        path = failure_path(r, root)
+        if path.is_file():
+            lines += [failure_paragraph(r, json.loads(path.read_text())), ""]
+        else:
+            lines += [f"**{r['task']}, {r['demos']} demos (seed {r['seed']}):** {100 * r['test']:.1f} against the "
+                      f"paper's {published('TN', r['task'], r['demos']):g}; not analysed yet "
+                      f"(`python benchmarks/ravens_table.py analyse`).", ""]
+    return lines
+
+
+def analyse(data: dict, episodes: int, root: Path = FAILURES) -> None:
+    """benchmarks/failure_analysis.py on the tested checkpoint of every trailing cell without one."""
+    for r in data["cells"]:
+        path = failure_path(r, root)
+        if not trailing(r) or path.is_file():
+            continue
+        if not r.get("checkpoint") or not Path(r["checkpoint"]).is_dir():
+            print(f"ravens_table: {r['task']} x{r['demos']} seed {r['seed']}: checkpoint {r.get('checkpoint')} "
+                  "is not on this machine; skipped", flush=True)
+            continue
+        recipe = data["recipes"][r["recipe"]]
+        argv = ["--checkpoint", r["checkpoint"], "--task", r["task"], "--episodes", str(episodes),
+                "--heightmap-source", recipe["heightmap_source"], "--out", str(path.with_suffix(".md"))]
+        subprocess.run([sys.executable, str(ROOT / "benchmarks" / "failure_analysis.py"), *argv], check=True)
+        result = json.loads(path.read_text())
+        result["command"] = "python benchmarks/failure_analysis.py " + " ".join(argv)
+        path.write_text(json.dumps(result, indent=1) + "\n")
 
 
 def write_tables(data: dict, readme: Path = README, doc: Path = DOC) -> None:
@@ -339,7 +414,8 @@ def run_cells(args) -> None:
                 cell = {"recipe": recipe.name, "task": task, "demos": n, "seed": seed, "test": row["test"],
                         "test_completion": row.get("test_completion"), "val": row["val"],
                         "best_step": row["best_step"], "train_s": row["train_s"],
-                        "test_eval_ep_s": row.get("test_eval_ep_s"), "cpu": cpu_model(),
+                        "test_eval_ep_s": row.get("test_eval_ep_s"), "checkpoint": row.get("checkpoint"),
+                        "cpu": cpu_model(),
                         "date": datetime.date.today().isoformat(), "commit": _commit(),
                         "command": f"python benchmarks/ravens_table.py run --recipe {recipe.name} --tasks {task} "
                                    f"--demos {n} --seeds {seed}"}  # fmt: skip
@@ -366,6 +442,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--results", type=Path, default=RESULTS)
     sub.add_parser("table", help="regenerate docs/benchmarks/ravens_table.md and README's table from the results")
     sub.add_parser("status", help="list the cells not run yet")
+    an = sub.add_parser("analyse", help=f"failure analysis of every cell more than {TRAILING:g} points below the paper "
+                        "(benchmarks/failure_analysis.py on its tested checkpoint), then regenerate the tables")
+    an.add_argument("--episodes", type=int, default=20)
     return ap
 
 
@@ -378,6 +457,9 @@ def main(argv=None) -> None:
             ap.error(f"--demos: expected demonstration counts >= 1, got {bad}")
         run_cells(args)
     elif args.command == "table":
+        write_tables(load())
+    elif args.command == "analyse":
+        analyse(load(), args.episodes)
         write_tables(load())
     else:
         data = load()

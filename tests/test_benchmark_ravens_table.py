@@ -115,3 +115,28 @@ def test_run_merges_each_cell_with_its_recipe_seed_and_machine(rt, tmp_path, mon
     assert cells[0]["cpu"] and cells[0]["date"]
     with pytest.raises(SystemExit):
         rt.main(["run", "--demos", "0"])
+
+
+def test_trailing_cells_get_their_failure_analysis_in_the_page(rt, tmp_path):
+    """A cell more than 10 points below the paper is listed with its analysis' measured causes, or
+    as not analysed yet; a cell at the paper's level is not listed."""
+    recipe = rt.RECIPES["cpu-v1"]
+    hanoi, bi = _row("towers-of-hanoi", 10, 0.5), _row("block-insertion", 10, 0.99)
+    data = rt.merge({"recipes": {}, "cells": []}, [hanoi, bi], recipe)
+    assert rt.trailing(hanoi) and not rt.trailing(bi)
+    assert "not analysed yet" in "\n".join(rt.failure_section(data, "cpu-v1", tmp_path))
+    summary = {"episodes": 4, "mean_total_reward": 0.5, "completed": 1,
+               "outcomes": {"rewarded": 6, "refused": 0, "pick missed": 1, "place wrong": 3},
+               "by_step": {"0": {"rewarded": 4, "refused": 0, "pick missed": 0, "place wrong": 0},
+                           "1": {"rewarded": 1, "refused": 0, "pick missed": 1, "place wrong": 2},
+                           "2": {"rewarded": 1, "refused": 0, "pick missed": 0, "place wrong": 1}},
+               "first_action": {"pick_error_mm": 3.0, "place_error_mm": 4.5, "place_yaw_error_deg": 2.0,
+                                "same_object_as_oracle": 4}}
+    path = rt.failure_path(hanoi, tmp_path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"summary": summary, "episodes": [], "command": "python benchmarks/failure_analysis.py x"}))
+    text = "\n".join(rt.failure_section(data, "cpu-v1", tmp_path))
+    assert "**towers-of-hanoi, 10 demos (seed 1000):** 50.0 against the paper's 83.9." in text
+    assert "60% earned reward, 10% picked where no object was, 30% picked an object but earned nothing" in text
+    assert "Most unrewarded steps are step 2 (3 of 4 episodes that reached it)." in text
+    assert "block-insertion" not in text
