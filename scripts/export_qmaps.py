@@ -11,12 +11,17 @@ rows. Example::
         --tasks block-insertion --steps 2
 
 --random-init draws an untrained tiny model instead (a smoke test; the title says so).
+
+Beside each figure, docs/qmaps/<task>.json (the sidecar, lerobot_transporter/viz/sidecar.py)
+holds the numbers its titles show (per step: pick Q max, place rotation bin and angle, the
+SE(3) place; the total reward and outcome), the seed and heightmap source, what made the
+Q-maps (checkpoint path, sha256 of its weights, its config and training run) and the
+command and git commit that drew it. The titles are drawn from those same values.
 """
 
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import sys
 from pathlib import Path
@@ -37,6 +42,44 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def rounded(values: dict, digits: int = 6) -> dict:
+    """``values`` with floats rounded (the sidecar keeps numbers readable; captions are made after)."""
+    return {k: round(v, digits) if isinstance(v, float) else rounded(v, digits) if isinstance(v, dict) else v
+            for k, v in values.items()}
+
+
+def policy_record(policy, path: str | None, label: str) -> dict:
+    """What made the figure's Q-maps: the checkpoint as given, the sha256 of its weights file
+    (and of the loaded state dict, whatever the source), the config fields that size the
+    model and, for a lerobot-train checkpoint, its training run."""
+    import hashlib
+    import json
+
+    digest = hashlib.sha256()
+    for key, tensor in sorted(policy.state_dict().items()):
+        digest.update(key.encode())
+        digest.update(tensor.detach().cpu().contiguous().numpy().tobytes())
+    c = policy.config
+    rec = {"label": label, "path": path, "random_init": path is None, "state_dict_sha256": digest.hexdigest(),
+           "config": {k: getattr(c, k, None) for k in ("type", "width_divisor", "n_rotations", "crop_size",
+                                                       "place_head", "attention_padding", "transport_query")}}
+    rec["config"]["image_shape"] = list(getattr(c, "image_shape", ()) or ())
+    folder = Path(path) if path else None
+    if folder is not None and (folder / "model.safetensors").is_file():
+        from lerobot_transporter.viz.sidecar import sha256
+
+        rec["model_sha256"] = sha256(folder / "model.safetensors")
+        if (folder / "train_config.json").is_file():
+            t = json.loads((folder / "train_config.json").read_text())
+            ds = t.get("dataset") or {}
+            eps = ds.get("episodes")
+            rec["train"] = {"dataset_repo_id": ds.get("repo_id"), "dataset_root": ds.get("root"),
+                            "episodes": len(eps) if eps is not None else None, "steps": t.get("steps"),
+                            "batch_size": t.get("batch_size"), "seed": t.get("seed"),
+                            "output_dir": t.get("output_dir")}
+    return rec
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if (args.policy_path is None) == (not args.random_init):
@@ -44,12 +87,20 @@ def main(argv: list[str] | None = None) -> int:
     import gymnasium as gym
     import torch
 
-    from lerobot_transporter import geometry
     from lerobot_transporter.envs import gym_id
-    from lerobot_transporter.viz.export import qmap_panel, result_panel, save_png, stack_rows
+    from lerobot_transporter.viz import sidecar
+    from lerobot_transporter.viz.export import (
+        height_max_mm,
+        panel_numbers,
+        qmap_panel,
+        result_panel,
+        save_png,
+        stack_rows,
+    )
     from lerobot_transporter.viz.qmaps import compute_qmaps_single
     from lerobot_transporter.viz.wrapper import load_policy, split_observation
 
+    made = sidecar.made_by("scripts/export_qmaps.py", argv)  # once, before any figure changes the tree
     torch.set_num_threads(max(1, min(4, os.cpu_count() or 1)))
     if args.random_init:
         from lerobot_transporter.policy import TransporterConfig
@@ -62,33 +113,45 @@ def main(argv: list[str] | None = None) -> int:
     else:
         policy = load_policy(args.policy_path)
         label = str(args.policy_path)
+    policy_rec = policy_record(policy, args.policy_path, label)
     written = []
     for task in args.tasks:
         env = gym.make(gym_id(task), heightmap_source=args.heightmap_source, mode="test")
         try:
             obs, _ = env.reset(seed=args.seed)
-            rows = []
+            rows, numbers = [], []
             total = 0.0
             for t in range(args.steps):
                 color, height, _, _ = split_observation(obs)
                 q = compute_qmaps_single(policy, color, height)
-                title = f"{task}, seed {args.seed}, step {t}: {label}"
+                row = {"step": t, **panel_numbers(height, q)}
                 if getattr(policy.config, "place_head", "se2") == "se3":
-                    roll, pitch, _yaw = (math.degrees(v) for v in geometry.euler_from_quat(q.action[10:14]))
-                    title += f"; SE(3) place z {1000 * q.action[9]:.0f} mm, roll {roll:.0f}, pitch {pitch:.0f} deg"
-                rows.append(qmap_panel(color, height, q, title=title))
+                    row["se3"] = sidecar.se3_numbers(q.action)
+                row = rounded(row)
+                rows.append(qmap_panel(color, height, q, title=sidecar.qmap_row_title(task, args.seed, t, label,
+                                                                                       row.get("se3")),
+                                       titles=sidecar.qmap_panel_titles(row)))
                 obs, reward, terminated, truncated, info = env.step(q.action)
                 total += float(reward)
+                row["reward"] = round(float(reward), 6)
+                numbers.append(row)
                 if terminated or truncated:
                     break
             color, height, _, _ = split_observation(obs)
-            done = "success" if info.get("is_success") else "not solved"
-            rows.append(result_panel(color, height, f"after {t + 1} step(s): total reward {total:.2f} ({done})"))
+            result = rounded({"steps": t + 1, "total_reward": total, "success": bool(info.get("is_success")),
+                              "height_max_mm": height_max_mm(height)})
+            record = {"kind": "qmaps", "task": task, "env_id": gym_id(task), "seed": args.seed,
+                      "heightmap_source": args.heightmap_source, "env_split": "test", "policy": policy_rec,
+                      "rows": numbers, "result": result}
+            record["captions"] = sidecar.qmap_captions(record)
+            titles = record["captions"]
+            rows.append(result_panel(color, height, titles["result"], (titles["colour"], titles["height"])))
         finally:
             env.close()
         path = save_png(stack_rows(rows), args.out_dir / f"{task}.png")
+        sidecar.write_sidecar(path, {**record, "made_by": made})
         written.append(path)
-        print(f"wrote {path}")
+        print(f"wrote {path} and {sidecar.sidecar_path(path).name}")
     return 0
 
 

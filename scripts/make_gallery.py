@@ -5,7 +5,11 @@
 
 Images come from the paper's observation path (three RGB-D cameras fused into the top-down
 colour map). Each picture shows the map at reset (left) and after the oracle's last step
-(right), upscaled 2x, with the task name and the oracle's total reward.
+(right), upscaled 2x, with the task name and the oracle's total reward. Beside each picture,
+docs/tasks/<task>.json (the sidecar, lerobot_transporter/viz/sidecar.py) holds the numbers
+it shows (seed, steps, reward, success, heightmap source), the command and the git commit
+that made it; the captions are drawn from those same values, and
+tests/test_docs_figures.py re-runs block-insertion's episode against its sidecar.
 """
 
 from __future__ import annotations
@@ -14,38 +18,10 @@ import argparse
 from pathlib import Path
 
 import cv2
-import gymnasium as gym
-import numpy as np
 
-import lerobot_transporter.envs  # noqa: F401
-from lerobot_transporter.envs import TASKS, gym_id
-
-
-def panel(color: np.ndarray, label: str, scale: int = 2) -> np.ndarray:
-    img = cv2.resize(np.ascontiguousarray(color[..., ::-1]), None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
-    bar = np.full((28, img.shape[1], 3), 255, np.uint8)
-    cv2.putText(bar, label, (6, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
-    return np.vstack([bar, img])
-
-
-def render_task(task: str, seed: int, source: str) -> tuple[np.ndarray, float, int]:
-    env = gym.make(gym_id(task), heightmap_source=source)
-    obs, _ = env.reset(seed=seed)
-    first = obs["pixels"]["color"]
-    total, steps, done = 0.0, 0, False
-    while not done:
-        action = env.unwrapped.oracle_action()
-        if action is None:
-            break
-        obs, r, term, trunc, _ = env.step(action)
-        total, steps, done = total + r, steps + 1, term or trunc
-    env.close()
-    left = panel(first, "reset")
-    right = panel(obs["pixels"]["color"], f"after oracle: {steps} steps, reward {total:.2f}")
-    gap = np.full((left.shape[0], 8, 3), 255, np.uint8)
-    title = np.full((34, left.shape[1] * 2 + 8, 3), 255, np.uint8)
-    cv2.putText(title, f"{task} (seed {seed})", (6, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 0), 2, cv2.LINE_AA)
-    return np.vstack([title, np.hstack([left, gap, right])]), total, steps
+from lerobot_transporter.envs import TASKS
+from lerobot_transporter.viz import sidecar
+from lerobot_transporter.viz.gallery import gallery_record, oracle_episode, render
 
 
 def main(argv=None) -> None:
@@ -56,11 +32,15 @@ def main(argv=None) -> None:
     ap.add_argument("--out", type=Path, default=Path("docs/tasks"))
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
+    made = sidecar.made_by("scripts/make_gallery.py", argv)  # once, before any figure changes the tree
     for task in args.tasks:
-        img, total, steps = render_task(task, args.seed, args.source)
+        episode = oracle_episode(task, args.seed, args.source)
+        record = gallery_record(task, args.seed, args.source, episode)
         path = args.out / f"{task}.png"
-        cv2.imwrite(str(path), img)
-        print(f"{path}: {steps} oracle steps, total reward {total:.3f}", flush=True)
+        if not cv2.imwrite(str(path), render(episode["first"], episode["last"], record["captions"])):
+            raise OSError(f"could not write {path}")
+        sidecar.write_sidecar(path, {**record, "made_by": made})
+        print(f"{path}: {episode['steps']} oracle steps, total reward {episode['total_reward']:.3f}", flush=True)
 
 
 if __name__ == "__main__":

@@ -212,3 +212,8 @@ def test_png_export_script(tmp_path):
     img = cv2.imread(str(tmp_path / "block-insertion.png"))
     assert img is not None and img.shape[0] >= 2 * H and img.shape[1] >= 4 * 2 * W
     assert img.std() > 20 and len(np.unique(img.reshape(-1, 3), axis=0)) > 500
+    from lerobot_transporter.viz.sidecar import check_sidecar, read_sidecar
+
+    assert check_sidecar(tmp_path / "block-insertion.png") == []  # the numbers its titles show, and its maker
+    rec = read_sidecar(tmp_path / "block-insertion.png")
+    assert rec["policy"]["random_init"] and rec["heightmap_source"] == "orthographic" and rec["seed"] == 1000

@@ -86,15 +86,19 @@ def _bars(scores: np.ndarray, chosen: int, height: int) -> np.ndarray:
     return img
 
 
-def _scene_panels(color: np.ndarray, height_mm: np.ndarray, suffix: str = "") -> tuple[np.ndarray, list]:
+def height_max_mm(height_mm: np.ndarray) -> float:
+    """Top of the height panel's colour scale (mm; at least 1)."""
+    return max(float(np.max(height_mm)), 1.0)
+
+
+def _scene_panels(color: np.ndarray, height_mm: np.ndarray, titles: tuple[str, str]) -> tuple[np.ndarray, list]:
     """(colour as HWC uint8, [titled colour panel, titled height panel (colormap, mm)])."""
     from .rerun_log import to_hwc_uint8
 
     col = to_hwc_uint8(color)
     height = np.asarray(height_mm, dtype=np.float32).reshape(col.shape[:2])
-    hmax = max(float(height.max()), 1.0)
-    return col, [_titled(_up(col), f"colour{suffix}"),
-                 _titled(_up(colorize(height, 0.0, hmax)), f"height{suffix} (0-{hmax:.0f} mm)")]
+    return col, [_titled(_up(col), titles[0]),
+                 _titled(_up(colorize(height, 0.0, height_max_mm(height))), titles[1])]
 
 
 def _join(panels: list, title: str = "") -> np.ndarray:
@@ -107,26 +111,38 @@ def _join(panels: list, title: str = "") -> np.ndarray:
     return _titled(body, title) if title else body
 
 
-def qmap_panel(color: np.ndarray, height_mm: np.ndarray, q: QMaps, title: str = "") -> np.ndarray:
-    """One (rows, cols, 3) uint8 RGB figure for one observation and its Q-maps."""
-    col, panels = _scene_panels(color, height_mm)
+def panel_numbers(height_mm: np.ndarray, q: QMaps) -> dict:
+    """The numbers a Q-map row's panel titles show (``sidecar.qmap_panel_titles`` words them)."""
+    return {"height_max_mm": height_max_mm(height_mm), "pick_q_max": float(q.pick.max()),
+            "n_rotations": int(q.n_rotations), "place_bin": int(q.place_bin),
+            "place_yaw_deg": float(math.degrees(q.place_yaw))}
+
+
+def qmap_panel(color: np.ndarray, height_mm: np.ndarray, q: QMaps, title: str = "",
+               titles: dict | None = None) -> np.ndarray:
+    """One (rows, cols, 3) uint8 RGB figure for one observation and its Q-maps; ``titles``
+    (default: ``sidecar.qmap_panel_titles(panel_numbers(height_mm, q))``) labels the panels."""
+    from .sidecar import qmap_panel_titles
+
+    titles = titles or qmap_panel_titles(panel_numbers(height_mm, q))
+    col, panels = _scene_panels(color, height_mm, (titles["colour"], titles["height"]))
     pick = _up(overlay(col, q.pick))
     _mark(pick, q.pick_pixel, "circle")
-    panels.append(_titled(pick, f"pick Q  (max {q.pick.max():.2g})"))
+    panels.append(_titled(pick, titles["pick"]))
     place = _up(overlay(col, q.place_max))
     _mark(place, q.pick_pixel, "circle", (200, 200, 200))
     _arrow(place, q.place_pixel, q.place_yaw)
     _mark(place, q.place_pixel, "cross")
-    panels.append(_titled(place, f"place Q, max over {q.n_rotations} rot."))
-    panels.append(_titled(_bars(q.rotation_scores, q.place_bin, col.shape[0] * SCALE),
-                          f"place Q per rotation (bin {q.place_bin}: {math.degrees(q.place_yaw):.0f} deg)",
-                          BAR_W))
+    panels.append(_titled(place, titles["place"]))
+    panels.append(_titled(_bars(q.rotation_scores, q.place_bin, col.shape[0] * SCALE), titles["rotation"], BAR_W))
     return _join(panels, title)
 
 
-def result_panel(color: np.ndarray, height_mm: np.ndarray, title: str = "") -> np.ndarray:
+def result_panel(color: np.ndarray, height_mm: np.ndarray, title: str = "",
+                 titles: tuple[str, str] | None = None) -> np.ndarray:
     """The scene after the last executed action: colour and height map side by side."""
-    return _join(_scene_panels(color, height_mm, " after")[1], title)
+    titles = titles or ("colour after", f"height after (0-{height_max_mm(height_mm):.0f} mm)")
+    return _join(_scene_panels(color, height_mm, titles)[1], title)
 
 
 def stack_rows(rows: list[np.ndarray]) -> np.ndarray:
