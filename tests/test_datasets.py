@@ -73,7 +73,8 @@ def recorded(tmp_path_factory):
     out = {}
     for task, n in (("block-insertion", 2), ("block-insertion-translation", 1)):
         root = base / task
-        res = record(task, n, root, f"local/{task}", **ORTHO)
+        res = record(task, n, root, f"local/{task}", **ORTHO,
+                     command=f"ravens-record --task {task} --episodes {n} --root {root} --heightmap-source orthographic")
         out[task] = (root, res)
     return out
 
@@ -238,6 +239,14 @@ def test_cli_card_and_push_stub(recorded, tmp_path, monkeypatch):
     path = card.write_card(root, "user/ravens_bit")
     text = path.read_text()
     assert "block-insertion-translation" in text and "observation.heightmap" in text and "millimetres" in text
+    # Hub-ready: task, the commands that made it, results, license and tags
+    meta = text.split("---")[1]
+    for tag in ("lerobot", "ravens", "transporter", "block-insertion-translation"):
+        assert f"- {tag}\n" in meta, (tag, meta)
+    assert "license: apache-2.0" in meta and "Apache-2.0" in text
+    assert "- task: `block-insertion-translation`" in text and "oracle successes (total reward > 0.99): 1 of 1" in text
+    assert "mean total reward 1.000" in text
+    assert f"ravens-record --task block-insertion-translation --episodes 1 --root {root}" in text  # Made with
     calls = []
 
     class FakeApi:

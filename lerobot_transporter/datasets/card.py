@@ -4,18 +4,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..cards import BIBTEX, LICENSE, PAPER, URL, hub_tags, recording_info
 from .writer import read_manifest
 
-PAPER = "https://arxiv.org/abs/2010.14406"
-URL = "https://github.com/huggingface/lerobot"
-BIBTEX = """@inproceedings{zeng2020transporter,
-  title={Transporter Networks: Rearranging the Visual World for Robotic Manipulation},
-  author={Zeng, Andy and Florence, Pete and Tompson, Jonathan and Welker, Stefan and Chien, Jonathan
-          and Attarian, Maria and Armstrong, Travis and Krasin, Ivan and Duong, Dan and Sindhwani, Vikas
-          and Lee, Johnny},
-  booktitle={Conference on Robot Learning (CoRL)},
-  year={2020}
-}"""
+__all__ = ["BIBTEX", "LICENSE", "PAPER", "URL", "build_card", "card_description", "card_kwargs", "card_tags",
+           "write_card"]
 
 UNITS = {
     "observation.images.color": "fused top-down colour map, uint8 RGB, lossless PNG; row along +y, col along +x, 3.125 mm/pixel",
@@ -52,15 +45,16 @@ def card_description(root: str | Path) -> str:
     eps = m.get("episodes", []) if m else []
     seeds = [e["ravens/seed"] for e in eps]
     n_success = sum(1 for e in eps if e["ravens/success"])
+    task = ident.get("task", "?")
+    rec = recording_info(root)
     lines = [
-        f"Oracle demonstrations of the Ravens task **{ident.get('task', '?')}** "
+        f"Oracle demonstrations of the Ravens task **{task}** "
         f"(\"{ident.get('task_description', '')}\"), recorded with lerobot-transporter "
         "(Transporter Networks / Ravens as a LeRobot plugin). One frame per pick-and-place step, "
         "plus the final observation.",
         "",
+        f"- task: `{task}` (gymnasium id `ravens/{task}-v1`, LeRobot `--env.type=ravens --env.task={task}`)",
         f"- episodes: {info['total_episodes']}, frames: {info['total_frames']}, fps: {info['fps']}",
-        f"- oracle successes (total reward > 0.99): {n_success} of {len(eps)}"
-        + ("" if ident.get("keep_failures") else " (failures are not kept)"),
         f"- seed split: `{ident.get('seed_split')}` (env object split `mode={ident.get('seed_split')}`), "
         f"seeds {ident.get('first_seed')} + 2 i; recorded seeds {min(seeds) if seeds else '-'} .. {max(seeds) if seeds else '-'}",
         f"- heightmap source: `{ident.get('heightmap_source')}`, raw cameras: {ident.get('include_cameras')}",
@@ -77,7 +71,18 @@ def card_description(root: str | Path) -> str:
     cmds = m.get("commands", []) if m else []
     if cmds:
         lines += ["", "Made with:", "", "```bash", *cmds, "```"]
+    lines += ["", "Results (the recorded episodes):", "",
+              f"- oracle successes (total reward > 0.99): {n_success} of {len(eps)}"
+              + ("" if ident.get("keep_failures") else " (failures are not kept)")
+              + (f"; mean total reward {rec['mean_total_reward']:.3f} (1 = solved)" if rec.get("episodes") else "")]
+    lines += ["", f"License: Apache-2.0 (`{LICENSE}`). Tags: " + ", ".join(f"`{t}`" for t in card_tags(root)) + "."]
     return "\n".join(lines)
+
+
+def card_tags(root: str | Path) -> list[str]:
+    """The Hub tags of a recorded dataset: ``lerobot``, ``ravens``, ``transporter``, its task,
+    ``lerobot-transporter`` (LeRobot's card adds ``LeRobot``)."""
+    return hub_tags(recording_info(root).get("task"), ["lerobot-transporter"])
 
 
 def build_card(root: str | Path, repo_id: str | None = None, tags: list[str] | None = None):
@@ -87,9 +92,9 @@ def build_card(root: str | Path, repo_id: str | None = None, tags: list[str] | N
 
     meta = LeRobotDatasetMetadata(repo_id or "local/dataset", root=root)
     return create_lerobot_dataset_card(
-        tags=tags or ["ravens", "transporter", "lerobot-transporter"],
+        tags=tags or card_tags(root),
         dataset_info=meta.info,
-        license="apache-2.0",
+        license=LICENSE,
         repo_id=repo_id,
         **card_kwargs(root),
     )

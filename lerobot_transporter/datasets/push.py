@@ -4,10 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .card import card_kwargs
+from .card import LICENSE, card_kwargs, card_tags
 from .writer import RecordingRefused, read_manifest, repair
-
-TAGS = ["ravens", "transporter", "lerobot-transporter"]
 
 
 def push_dataset(root: str | Path, repo_id: str, private: bool = False) -> None:
@@ -26,4 +24,4 @@ def push_dataset(root: str | Path, repo_id: str, private: bool = False) -> None:
     if "/" not in repo_id or repo_id.startswith("local/"):
         raise RecordingRefused(f"--repo-id {repo_id!r}: pushing needs a Hub id '<user or org>/<name>'")
     ds = LeRobotDataset(repo_id, root=root)
-    ds.push_to_hub(tags=TAGS, private=private, license="apache-2.0", tag_version=True, **card_kwargs(root))
+    ds.push_to_hub(tags=card_tags(root), private=private, license=LICENSE, tag_version=True, **card_kwargs(root))
