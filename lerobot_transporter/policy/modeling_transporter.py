@@ -48,10 +48,14 @@ class TransporterPolicy(PreTrainedPolicy):
     config_class = TransporterConfig
     name = "transporter"
 
-    def __init__(self, config: TransporterConfig, **kwargs):  # dataset_stats / dataset_meta ignored
+    def __init__(self, config: TransporterConfig, **kwargs):  # dataset_stats ignored
         super().__init__(config)
         config.validate_features()
         self.config = config
+        # for the model card only (policy/card.py): the training dataset (make_policy passes
+        # it) and, when known, a LeRobot eval_info dict to report as the card's results
+        self._card_dataset_meta = kwargs.get("dataset_meta")
+        self.card_eval_info: dict | None = None
         widths = scaled_widths(config.width_divisor)
         self.attention = Attention(widths, config.attention_padding)
         if config.place_head == "se3":
@@ -74,6 +78,32 @@ class TransporterPolicy(PreTrainedPolicy):
             torch.set_flush_denormal(True)
 
     # ---- LeRobot contract --------------------------------------------------------------
+
+    def _save_pretrained(self, save_directory, state_dict=None) -> None:
+        """LeRobot's save (config + weights), plus the model card as README.md (policy/card.py);
+        a card that cannot be made is logged and never fails a save."""
+        super()._save_pretrained(save_directory, state_dict=state_dict)
+        from pathlib import Path
+
+        from .card import build_model_card, card_kwargs_of
+
+        try:
+            build_model_card(self.config, **card_kwargs_of(self)).save(str(Path(save_directory) / "README.md"))
+        except Exception:  # pragma: no cover - the card is documentation, the checkpoint is what matters
+            import logging
+
+            logging.getLogger(__name__).exception("could not write the model card in %s", save_directory)
+
+    def generate_model_card(self, dataset_repo_id, model_type, license, tags, cfg=None, dataset_meta=None):
+        """The card LeRobot's ``push_model_to_hub`` writes as README.md: this project's
+        (task, commands, results, license, tags; policy/card.py) instead of the generic one,
+        validated against the Hub like LeRobot's."""
+        from .card import build_model_card
+
+        card = build_model_card(self.config, cfg=cfg, dataset_meta=dataset_meta or self._card_dataset_meta,
+                                eval_info=self.card_eval_info, repo_id=self.config.repo_id)
+        card.validate()
+        return card
 
     def get_optim_params(self):
         """All parameters at ``lr``; with ``place_head="se3"`` and ``se3_lr`` set, two Adam
