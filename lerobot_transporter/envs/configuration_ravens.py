@@ -16,6 +16,7 @@ from lerobot.envs.configs import EnvConfig
 from .. import schema
 from . import GYM_NAMESPACE, TASK_SHORT_NAMES, TASKS, get_task_class, gym_id, register_envs
 from .gym_env import HEIGHTMAP_SOURCES, RENDER_FPS
+from .video import VIDEO_FPS, check_render_args, install_lerobot_eval_hooks
 
 
 def _features() -> dict[str, PolicyFeature]:
@@ -51,6 +52,12 @@ class RavensEnvConfig(EnvConfig):
         camera_noise: Gaussian camera noise (colour sigma 3, depth sigma 3 mm).
         mode: object split (``train``/``val``/``test``), e.g. assembling-kits test shapes.
         render_mode: ``rgb_array`` (the fused colour map as video frame).
+        render_view: what the eval videos show: ``topdown`` (the colour map, one frame per
+            primitive, at ``fps``) or a Ravens camera, ``front`` / ``left`` / ``right``
+            (640x480, the arm at work: frames captured during each primitive at
+            ``render_fps``; costs camera renders only in the episodes LeRobot renders).
+        render_fps: capture rate of a camera ``render_view``, frames per simulated second
+            (24: one frame every 20 simulation steps; must divide 480).
     """
 
     task: str | None = "block-insertion"
@@ -61,6 +68,8 @@ class RavensEnvConfig(EnvConfig):
     camera_noise: bool = False
     mode: str = "test"
     render_mode: str = "rgb_array"
+    render_view: str = "topdown"
+    render_fps: int = VIDEO_FPS
     features: dict[str, PolicyFeature] = field(default_factory=_features)
     features_map: dict[str, str] = field(default_factory=_features_map)
 
@@ -72,9 +81,18 @@ class RavensEnvConfig(EnvConfig):
             raise ValueError(
                 f"env.heightmap_source: expected one of {HEIGHTMAP_SOURCES}, got {self.heightmap_source!r}"
             )
+        check_render_args(self.render_view, self.render_fps)
         if self.episode_length is not None and self.episode_length < 1:
             raise ValueError(f"env.episode_length: expected a positive number of steps, got {self.episode_length}")
         register_envs()
+
+    def create_envs(self, n_envs: int, use_async_envs: bool = False):
+        """LeRobot's default vector envs; with a camera ``render_view``, also the eval hooks
+        that write each episode's camera video (``envs/video.py``)."""
+        envs = super().create_envs(n_envs=n_envs, use_async_envs=use_async_envs)
+        if self.render_view != "topdown":
+            install_lerobot_eval_hooks()
+        return envs
 
     @property
     def package_name(self) -> str:
@@ -88,6 +106,8 @@ class RavensEnvConfig(EnvConfig):
     def gym_kwargs(self) -> dict:
         return {
             "render_mode": self.render_mode,
+            "render_view": self.render_view,
+            "render_fps": self.render_fps,
             "max_episode_steps": self.episode_length,
             "heightmap_source": self.heightmap_source,
             "include_cameras": self.include_cameras,

@@ -43,6 +43,7 @@ from ..schema import (
 )
 from .tasks import get_task_class
 from .tasks.base import TASK_BOUNDS
+from .video import VIDEO_FPS, EpisodeVideo, check_render_args
 
 HEIGHTMAP_SOURCES = ("cameras", "orthographic")
 #: Frames per second of recorded videos / datasets (one frame per primitive).
@@ -54,7 +55,7 @@ class RavensEnv(gym.Env):
 
     Args:
         task: task name, one of ``lerobot_transporter.envs.tasks.TASKS``.
-        render_mode: only ``"rgb_array"`` (the fused colour map as the frame).
+        render_mode: only ``"rgb_array"`` (one frame; see ``render_view``).
         heightmap_source: ``"cameras"`` fuses the three 640x480 RGB-D cameras as the paper
             does; ``"orthographic"`` renders the two maps directly from one top-down
             orthographic camera (much faster; agreement with the camera path is tested).
@@ -63,6 +64,11 @@ class RavensEnv(gym.Env):
         camera_noise: Gaussian noise on camera colour (sigma 3) and depth (sigma 3 mm).
         mode: object split for tasks that have one (``train``/``val``/``test``).
         hz: simulation rate (Hz).
+        render_view: what ``render()`` shows: ``"topdown"`` (the colour map, one frame per
+            step) or a Ravens camera (``"front"``, ``"left"``, ``"right"``, 640x480), recorded
+            during each primitive at ``render_fps`` frames per simulated second once
+            ``render()`` is called in an episode (``envs/video.py``).
+        render_fps: capture rate of a camera ``render_view``; must divide ``hz``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": RENDER_FPS}
@@ -76,6 +82,8 @@ class RavensEnv(gym.Env):
         camera_noise: bool = False,
         mode: str = "train",
         hz: int = 480,
+        render_view: str = "topdown",
+        render_fps: int = VIDEO_FPS,
     ):
         task_cls = get_task_class(task)
         if render_mode not in (None, "rgb_array"):
@@ -84,6 +92,7 @@ class RavensEnv(gym.Env):
             raise ValueError(
                 f"heightmap_source: expected one of {HEIGHTMAP_SOURCES}, got {heightmap_source!r}"
             )
+        check_render_args(render_view, render_fps, hz)
         self.render_mode = render_mode
         self.heightmap_source = heightmap_source
         self.include_cameras = bool(include_cameras)
@@ -115,6 +124,12 @@ class RavensEnv(gym.Env):
         self._noise_rng = np.random.default_rng(0)
         self._last_obs: dict | None = None
         self._n_steps = 0
+        self.render_view = render_view
+        #: The camera-view video (``envs/video.py``); None with the default top-down render.
+        self.video = None
+        if render_view != "topdown":
+            self.video = EpisodeVideo(render_view, fps=render_fps, hz=hz)
+            self.metadata = {**self.metadata, "render_fps": self.video.fps, "render_view": render_view}
 
     # ---------------------------------------------------------------- gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -127,6 +142,8 @@ class RavensEnv(gym.Env):
         self._noise_rng = np.random.default_rng([self.episode_seed, 2])
         from .robot import UR5e
 
+        if self.video is not None:
+            self.video.end_episode(self.world)
         self.world.reset()
         self.robot = UR5e(self.world.client, self.world.step, end_effector=self.ravens_task.end_effector)
         self.robot.reset()
@@ -140,8 +157,12 @@ class RavensEnv(gym.Env):
         pick, place = decode_action(action)
         error = check_action_in_workspace(pick, place) or ""
         ok = True
+        if self.video is not None:
+            self.video.begin_step(self.world)
         if not error:
             ok = self._execute(pick, place)
+        if self.video is not None:
+            self.video.end_step(self.world)
         reward = self.ravens_task.reward(self)
         self._n_steps += 1
         terminated = bool(self.ravens_task.done())
@@ -149,11 +170,25 @@ class RavensEnv(gym.Env):
         return obs, float(reward), terminated, False, self._info(primitive_ok=ok, action_error=error)
 
     def render(self):
+        if self.video is not None:
+            return self.video.render(self.world)
         if self._last_obs is None:
             return np.zeros((*HEIGHTMAP_SHAPE, 3), np.uint8)
         return self._last_obs["pixels"]["color"].copy()
 
+    def pop_render_videos(self) -> list:
+        """The camera-view videos (``video.EpisodeClip``) of the episodes recorded since the last
+        call, the open one closed first; always empty with ``render_view="topdown"``."""
+        return [] if self.video is None else self.video.pop()
+
+    def limit_render_videos(self, n: int | None) -> None:
+        """Record at most ``n`` more episode videos (None: every episode that is rendered)."""
+        if self.video is not None:
+            self.video.episodes_left = n
+
     def close(self):
+        if getattr(self, "video", None) is not None:
+            self.video.pop()
         if getattr(self, "world", None) is not None:
             self.world.close()
             self.world = None

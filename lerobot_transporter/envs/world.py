@@ -6,6 +6,7 @@ the same on any machine. Units: metres, kilograms, seconds of simulated time.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -69,6 +70,9 @@ class World:
         self.steps = 0
         self.bodies: dict[int, BodyInfo] = {}
         self._shape_cache: dict = {}
+        #: Called with ``self.steps`` after every simulation step when set (the env's video
+        #: capture during a primitive); None, the default, costs one attribute test per step.
+        self.on_step: Callable[[int], None] | None = None
 
     # ---------------------------------------------------------------- lifecycle
     def reset(self) -> None:
@@ -110,6 +114,8 @@ class World:
         """Advance the simulation by exactly one step."""
         p.stepSimulation(physicsClientId=self.client)
         self.steps += 1
+        if self.on_step is not None:
+            self.on_step(self.steps)
 
     def movable_bodies(self) -> list[int]:
         return [b for b, info in self.bodies.items() if info.category != "fixed"]
