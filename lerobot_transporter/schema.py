@@ -23,6 +23,24 @@ One flat ``float32`` vector of 14 numbers holding two poses::
 
 For the push primitive (sweeping) the two poses are the push start and end.
 
+Environment state (``observation.environment_state``)
+-----------------------------------------------------
+The ground-truth state of a task's bodies, one slot of ``ENV_STATE_OBJECT_DIM`` = 14 numbers
+per body, ``max_objects`` slots (the task's ``max_objects``), flat, slot after slot::
+
+    slot k, numbers [14 k + i]:
+    [0:3]   x, y, z        position of the body's base, metres, world frame
+    [3:7]   qx, qy, qz, qw orientation quaternion (x, y, z, w)
+    [7:10]  sx, sy, sz     size of the body's bounding box in its own frame, metres
+    [10:13] r, g, b        colour of the body's (first) visual shape, in [0, 1]
+    [13]    mask           1.0 for a body, 0.0 for a padding slot
+
+Bodies fill the first slots in the order the task created them (pybullet body id, as
+``info["object_ids"]``); the remaining slots are all zeros (mask 0). Fixed bodies (fixtures,
+zones, bowls, pallets) are included, as Ravens' ``info`` does. Every task uses this layout; only
+``max_objects`` differs (``env_state_dim``). The length of the vector of a task is
+``14 * max_objects``: 28 for block-insertion, 224 for place-red-in-green, 714 for sweeping-piles.
+
 Observation (what the gymnasium env returns)
 --------------------------------------------
 * ``obs["pixels"]["color"]``: uint8 (320, 160, 3), the fused top-down colour map.
@@ -33,6 +51,10 @@ Observation (what the gymnasium env returns)
 * ``obs["agent_pos"]``: float32 (7,), the tool tip pose (x, y, z m, qx, qy, qz, qw) at the
   time of the observation; LeRobot's env loop turns it into ``observation.state`` (what
   LeRobot's generic policies such as ACT expect as robot state).
+* Only when asked for (``include_state=True``): ``obs["environment_state"]`` float32
+  (``env_state_dim(max_objects)``,), the ground-truth object state in the layout below;
+  LeRobot's env loop turns it into ``observation.environment_state`` (LeRobot's name for
+  privileged state, the input of the GT-State baselines).
 * Only when asked for (``include_cameras=True``): ``obs["pixels"]["<camera>"]`` uint8
   (480, 640, 3) raw camera colour and ``obs["depth_<camera>"]`` float32 (480, 640) raw
   camera depth in millimetres, for cameras ``front``, ``left``, ``right``.
@@ -100,6 +122,11 @@ FEATURE_COLOR = "observation.images.color"
 FEATURE_HEIGHTMAP = "observation.heightmap"
 FEATURE_ACTION = "action"
 FEATURE_STATE = "observation.state"
+
+
+#: Key of the ground-truth state in the env observation and its LeRobot feature name.
+OBS_ENV_STATE = "environment_state"
+FEATURE_ENV_STATE = "observation.environment_state"
 
 
 def camera_color_key(camera: str) -> str:
@@ -211,3 +238,76 @@ def height_to_obs(height_m: np.ndarray) -> np.ndarray:
 def obs_to_height(height_mm: np.ndarray) -> np.ndarray:
     """The ``heightmap`` observation (millimetres) -> metres, float32."""
     return (np.asarray(height_mm, dtype=np.float32) / np.float32(HEIGHT_SCALE_MM)).astype(np.float32)
+
+
+# --------------------------------------------------------------------------------------
+# Environment state layout (observation.environment_state)
+# --------------------------------------------------------------------------------------
+
+#: Names of the 14 numbers of one object slot (module docstring, "Environment state").
+ENV_STATE_FIELDS = ("x", "y", "z", "qx", "qy", "qz", "qw", "sx", "sy", "sz", "r", "g", "b", "mask")
+ENV_STATE_OBJECT_DIM = len(ENV_STATE_FIELDS)
+ENV_POS = slice(0, 3)
+ENV_QUAT = slice(3, 7)
+ENV_SIZE = slice(7, 10)
+ENV_COLOR = slice(10, 13)
+ENV_MASK = 13
+
+
+def env_state_dim(max_objects: int) -> int:
+    """Length of the environment state of a task with ``max_objects`` slots."""
+    return ENV_STATE_OBJECT_DIM * int(max_objects)
+
+
+def env_state_names(max_objects: int) -> list[str]:
+    """Names of the environment state's numbers: ``obj<k>_<field>`` (dataset feature names)."""
+    return [f"obj{k}_{f}" for k in range(int(max_objects)) for f in ENV_STATE_FIELDS]
+
+
+def describe_env_state_layout(max_objects: int, task: str | None = None) -> str:
+    """One line naming a layout, for error messages."""
+    who = f"the {task} layout" if task else "the layout"
+    return (f"{who}: {int(max_objects)} objects x {ENV_STATE_OBJECT_DIM} = {env_state_dim(max_objects)} numbers "
+            f"(per object: {' '.join(ENV_STATE_FIELDS)})")
+
+
+def encode_env_state(poses, sizes, colors, mask) -> np.ndarray:
+    """Per-slot arrays -> the flat float32 environment state.
+
+    ``poses`` (N, 7) position + quaternion xyzw, ``sizes`` (N, 3), ``colors`` (N, 3) RGB in
+    [0, 1], ``mask`` (N,) bool; N is ``max_objects``. Slots whose mask is False are written as
+    zeros whatever they hold.
+    """
+    m = np.asarray(mask, bool).reshape(-1)
+    n = m.shape[0]
+    out = np.zeros((n, ENV_STATE_OBJECT_DIM), np.float32)
+    out[:, 0:7] = np.asarray(poses, np.float32).reshape(n, 7)
+    out[:, ENV_SIZE] = np.asarray(sizes, np.float32).reshape(n, 3)
+    out[:, ENV_COLOR] = np.asarray(colors, np.float32).reshape(n, 3)
+    out[:, ENV_MASK] = 1.0
+    out[~m] = 0.0
+    return out.reshape(n * ENV_STATE_OBJECT_DIM)
+
+
+def decode_env_state(state, max_objects: int | None = None, task: str | None = None) -> dict[str, np.ndarray]:
+    """Flat environment state(s) (..., 14 N) -> ``poses`` (..., N, 7), ``sizes`` (..., N, 3),
+    ``colors`` (..., N, 3) float32 and ``mask`` (..., N) bool.
+
+    Raises ``ValueError`` naming the layout for a length that is not a whole number of slots,
+    or not ``14 * max_objects`` when ``max_objects`` is given (``task`` only names it).
+    """
+    arr = np.asarray(state, np.float32)
+    length = arr.shape[-1] if arr.ndim else 0
+    if max_objects is not None and length != env_state_dim(max_objects):
+        raise ValueError(f"environment state: got {length} numbers; expected "
+                         f"{describe_env_state_layout(max_objects, task)}")
+    if arr.ndim == 0 or length % ENV_STATE_OBJECT_DIM:
+        raise ValueError(f"environment state: got {length} numbers, not a whole number of "
+                         f"{ENV_STATE_OBJECT_DIM}-number object slots ({' '.join(ENV_STATE_FIELDS)})")
+    slots = arr.reshape(*arr.shape[:-1], length // ENV_STATE_OBJECT_DIM, ENV_STATE_OBJECT_DIM)
+    return {
+        "poses": slots[..., 0:7].copy(),
+        "sizes": slots[..., ENV_SIZE].copy(),
+        "colors": slots[..., ENV_COLOR].copy(),
+        "mask": slots[..., ENV_MASK] > 0.5,
+    }

@@ -17,6 +17,9 @@ An episode of ``T`` oracle steps is stored as ``T + 1`` frames, as Ravens stores
   outcome, ``next.done`` = True (LeRobot's convention: True on an episode's last frame).
 * ``gt.*``: the ground-truth object state of that frame's observation (``info`` of the reset or
   of the step that produced the observation), padded to the task's ``max_objects``.
+* ``observation.environment_state`` (only when recorded with the env's ``include_state``): the
+  same state as a policy input, in the ``schema`` "Environment state" layout (adds the body
+  colours), exactly what ``--env.include_state=true`` gives the policy at evaluation.
 
 Keys outside ``observation.*`` / ``action`` (``next.*``, ``gt.*``) are not policy inputs for
 LeRobot (``dataset_to_policy_features`` skips them), so a policy trained on the dataset needs
@@ -72,12 +75,14 @@ EPISODE_COLUMNS = {
 }
 
 
-def build_features(max_objects: int, include_cameras: bool = False) -> dict[str, dict[str, Any]]:
+def build_features(max_objects: int, include_cameras: bool = False,
+                   include_state: bool = False) -> dict[str, dict[str, Any]]:
     """The LeRobot ``features`` dict of a Ravens dataset (user features only).
 
     Args:
         max_objects: the task's ``max_objects`` (length of the padded ground-truth state).
         include_cameras: add the raw 640x480 camera colour and depth images.
+        include_state: add ``observation.environment_state`` (``schema.env_state_dim``).
     """
     if int(max_objects) < 1:
         raise ValueError(f"max_objects must be >= 1, got {max_objects}")
@@ -108,6 +113,9 @@ def build_features(max_objects: int, include_cameras: bool = False) -> dict[str,
         FEATURE_GT_MASK: {"dtype": "bool", "shape": (n,), "names": [f"obj{k}" for k in range(n)]},
         FEATURE_GT_IDS: {"dtype": "int32", "shape": (n,), "names": [f"obj{k}" for k in range(n)]},
     }
+    if include_state:
+        feats[schema.FEATURE_ENV_STATE] = {"dtype": "float32", "shape": (schema.env_state_dim(n),),
+                                           "names": schema.env_state_names(n)}
     if include_cameras:
         ch, cw = CAMERA_IMAGE_SHAPE
         for cam in CAMERA_NAMES:
@@ -195,6 +203,8 @@ def observation_features(obs: dict, include_cameras: bool = False) -> dict[str, 
         FEATURE_HEIGHTMAP: np.ascontiguousarray(np.asarray(obs[schema.OBS_HEIGHTMAP], dtype=np.float32)),
         schema.FEATURE_STATE: np.asarray(obs[schema.OBS_AGENT_POS], dtype=np.float32).reshape(schema.STATE_DIM).copy(),
     }
+    if schema.OBS_ENV_STATE in obs:  # an env built with include_state
+        out[schema.FEATURE_ENV_STATE] = np.asarray(obs[schema.OBS_ENV_STATE], dtype=np.float32).reshape(-1).copy()
     if include_cameras:
         for cam in CAMERA_NAMES:
             out[schema.camera_color_feature(cam)] = np.ascontiguousarray(

@@ -113,6 +113,7 @@ def _make_env(cfg: dict):
         heightmap_source=cfg["heightmap_source"],
         include_cameras=cfg["include_cameras"],
         mode=cfg["mode"],
+        include_state=cfg.get("include_state", False),
     )
 
 
@@ -191,6 +192,7 @@ def record(
     on_commit: Callable[[DemoWriter], None] | None = None,
     max_failures: int | None = None,
     pipeline: bool | None = None,
+    include_state: bool = False,
 ) -> RecordResult:
     """Record (or continue recording) ``episodes`` kept oracle episodes into ``root``.
 
@@ -202,6 +204,9 @@ def record(
     ``pipeline``: simulate in worker processes even when ``workers=1`` (writing overlaps the
     simulation); None = when the machine has more than one CPU. The dataset is the same either
     way.
+
+    ``include_state``: also record ``observation.environment_state`` (the env's ground-truth
+    state, the GT-State baselines' input).
     """
     if episodes < 1:
         raise RecordingRefused(f"--episodes must be >= 1, got {episodes}")
@@ -220,7 +225,7 @@ def record(
         raise RecordingRefused(str(exc)) from exc
 
     target, first_index, end_index = shard_plan(episodes, shard)
-    features = build_features(max_objects, include_cameras)
+    features = build_features(max_objects, include_cameras, include_state)
     identity = {
         "task": task,
         "task_description": description,
@@ -232,6 +237,7 @@ def record(
         "shard": f"{i_shard}/{n_shards}",
         "keep_failures": bool(keep_failures),
         "source": "oracle",
+        **({"include_state": True} if include_state else {}),
     }
     # Appends to any dataset of the same task and frame settings (e.g. one the teleop recorder
     # created); this recorder's own settings (seeds, shard) must match when it resumes.
@@ -256,6 +262,7 @@ def record(
         "heightmap_source": heightmap_source,
         "include_cameras": bool(include_cameras),
         "mode": seed_split,
+        "include_state": bool(include_state),
     }
     bar = None
     if progress:

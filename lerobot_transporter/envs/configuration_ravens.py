@@ -49,6 +49,9 @@ class RavensEnvConfig(EnvConfig):
             ``orthographic`` (one top-down orthographic render, faster).
         include_cameras: also return raw 640x480 camera colour/depth images.
         camera_noise: Gaussian camera noise (colour sigma 3, depth sigma 3 mm).
+        include_state: also return the ground-truth object state as
+            ``observation.environment_state`` (``schema`` "Environment state"; the input of the
+            GT-State baselines, docs/baselines.md).
         mode: object split (``train``/``val``/``test``), e.g. assembling-kits test shapes.
         render_mode: ``rgb_array`` (the fused colour map as video frame).
     """
@@ -59,6 +62,7 @@ class RavensEnvConfig(EnvConfig):
     heightmap_source: str = "cameras"
     include_cameras: bool = False
     camera_noise: bool = False
+    include_state: bool = False
     mode: str = "test"
     render_mode: str = "rgb_array"
     features: dict[str, PolicyFeature] = field(default_factory=_features)
@@ -74,6 +78,12 @@ class RavensEnvConfig(EnvConfig):
             )
         if self.episode_length is not None and self.episode_length < 1:
             raise ValueError(f"env.episode_length: expected a positive number of steps, got {self.episode_length}")
+        if self.include_state:
+            from .state import task_env_state_dim
+
+            self.features[schema.OBS_ENV_STATE] = PolicyFeature(type=FeatureType.ENV,
+                                                                shape=(task_env_state_dim(self.task),))
+            self.features_map[schema.OBS_ENV_STATE] = schema.FEATURE_ENV_STATE
         register_envs()
 
     @property
@@ -93,6 +103,7 @@ class RavensEnvConfig(EnvConfig):
             "include_cameras": self.include_cameras,
             "camera_noise": self.camera_noise,
             "mode": self.mode,
+            "include_state": self.include_state,
         }
 
 

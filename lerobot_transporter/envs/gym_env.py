@@ -61,6 +61,8 @@ class RavensEnv(gym.Env):
         include_cameras: also return the raw camera colour/depth images (costs three
             640x480 renders per observation with the orthographic source).
         camera_noise: Gaussian noise on camera colour (sigma 3) and depth (sigma 3 mm).
+        include_state: also return ``environment_state``, the ground-truth object state
+            (``schema`` "Environment state"; the GT-State baselines' input).
         mode: object split for tasks that have one (``train``/``val``/``test``).
         hz: simulation rate (Hz).
     """
@@ -76,6 +78,7 @@ class RavensEnv(gym.Env):
         camera_noise: bool = False,
         mode: str = "train",
         hz: int = 480,
+        include_state: bool = False,
     ):
         task_cls = get_task_class(task)
         if render_mode not in (None, "rgb_array"):
@@ -88,6 +91,7 @@ class RavensEnv(gym.Env):
         self.heightmap_source = heightmap_source
         self.include_cameras = bool(include_cameras)
         self.camera_noise = bool(camera_noise)
+        self.include_state = bool(include_state)
         self.ravens_task = task_cls(mode=mode)
         #: Task name and language goal as plain strings (LeRobot reads both).
         self.task = task
@@ -102,6 +106,10 @@ class RavensEnv(gym.Env):
             for cam in CAMERA_NAMES:
                 pixels[schema.camera_color_key(cam)] = spaces.Box(0, 255, (*CAMERA_IMAGE_SHAPE, 3), np.uint8)
                 obs[schema.camera_depth_key(cam)] = spaces.Box(0.0, np.inf, CAMERA_IMAGE_SHAPE, np.float32)
+        if self.include_state:
+            from .state import task_env_state_dim
+
+            obs[schema.OBS_ENV_STATE] = spaces.Box(-np.inf, np.inf, (task_env_state_dim(task),), np.float32)
         self.observation_space = spaces.Dict({"pixels": spaces.Dict(pixels), **obs})
         self.action_space = spaces.Box(-np.inf, np.inf, (ACTION_DIM,), np.float32)
 
@@ -216,6 +224,10 @@ class RavensEnv(gym.Env):
             for cam, (rgb, depth) in zip(CAMERA_NAMES, raw):
                 obs["pixels"][schema.camera_color_key(cam)] = rgb
                 obs[schema.camera_depth_key(cam)] = height_to_obs(depth)
+        if self.include_state:
+            from .state import env_state
+
+            obs[schema.OBS_ENV_STATE] = env_state(self)
         self._last_obs = obs
         return obs
 

@@ -63,6 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="also keep episodes the oracle did not complete (total reward <= 0.99)")
     ap.add_argument("--include-cameras", action="store_true",
                     help="also store the raw 640x480 RGB-D images of the 3 cameras (about 30x more disk)")
+    ap.add_argument("--include-state", action="store_true",
+                    help="also store observation.environment_state, the ground-truth object state "
+                         "(the GT-State baselines' input; docs/baselines.md)")
     ap.add_argument("--heightmap-source", choices=["cameras", "orthographic"], default="cameras",
                     help="fuse the 3 RGB-D cameras as the paper (default) or render one orthographic view (faster)")
     ap.add_argument("--overwrite", action="store_true",
@@ -124,6 +127,7 @@ def main(argv=None) -> int:
                 include_cameras=args.include_cameras, heightmap_source=args.heightmap_source,
                 overwrite=args.overwrite, commit_every=args.commit_every, command=command,
                 progress=not args.no_progress, pipeline=False if args.in_process else None,
+                include_state=args.include_state,
             )
             root = res.root
             write_card(root, repo_id)
