@@ -161,3 +161,22 @@ def test_recorded_episode_carries_the_env_state():
         state = frame[schema.FEATURE_ENV_STATE]
         assert state.shape == (28,)
         np.testing.assert_array_equal(state.reshape(2, 14)[:, :7], frame["gt.object_poses"].reshape(2, 7))
+
+
+def test_ravens_record_include_state_writes_the_feature(tmp_path):
+    """``record(..., include_state=True)`` (``ravens-record --include-state``): a LeRobot dataset
+    whose ``observation.environment_state`` LeRobot reads back as an ENV policy feature."""
+    from lerobot.configs.types import FeatureType
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot.utils.feature_utils import dataset_to_policy_features
+
+    from lerobot_transporter.datasets.recorder import record
+
+    res = record("block-insertion", 1, tmp_path / "ds", "local/state", heightmap_source="orthographic",
+                 include_state=True, pipeline=False, progress=False)
+    ds = LeRobotDataset("local/state", root=res.root)
+    ft = dataset_to_policy_features(ds.meta.features)[schema.FEATURE_ENV_STATE]
+    assert ft.type is FeatureType.ENV and tuple(ft.shape) == (28,)
+    frame = ds[0]
+    state = frame[schema.FEATURE_ENV_STATE].numpy()
+    np.testing.assert_array_equal(state.reshape(2, 14)[:, :7], frame["gt.object_poses"].numpy().reshape(2, 7))

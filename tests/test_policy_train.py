@@ -49,14 +49,14 @@ def _make_dataset(root, H=H, W=W):
     ds.finalize()
 
 
-def _train_two_steps(root, out, policy_args):
+def _train_two_steps(root, out, policy_args, timeout=300):
     """lerobot-train, 2 steps at batch 2 on the dataset at ``root`` -> the last checkpoint's
-    pretrained_model folder."""
+    pretrained_model folder (``timeout``: seconds the run may take)."""
     env = dict(os.environ, HF_HUB_OFFLINE="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
     cmd = [sys.executable, "-m", "lerobot.scripts.lerobot_train", "--dataset.repo_id=local/transporter_tiny",
            f"--dataset.root={root}", *policy_args, "--num_workers=0", "--steps=2", "--batch_size=2",
            "--env_eval_freq=0", "--save_freq=2", "--log_freq=1", "--wandb.enable=false", f"--output_dir={out}"]
-    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-5000:]
     return out / "checkpoints" / "last" / "pretrained_model"
 

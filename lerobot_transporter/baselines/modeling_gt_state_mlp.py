@@ -32,7 +32,7 @@ def task_from_dataset_meta(dataset_meta) -> str | None:
     if tasks is None:
         return None
     names = [str(t) for t in getattr(tasks, "index", tasks)]
-    by_description = {cls(mode="train").description: name for name, cls in TASKS.items()}
+    by_description = {cls.description: name for name, cls in TASKS.items()}
     found = {by_description[n] for n in names if n in by_description}
     return found.pop() if len(found) == 1 else None
 

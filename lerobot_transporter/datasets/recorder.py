@@ -110,10 +110,10 @@ def _make_env(cfg: dict):
 
     return gym.make(
         gym_id(cfg["task"]),
+        include_state=cfg.get("include_state", False),
         heightmap_source=cfg["heightmap_source"],
         include_cameras=cfg["include_cameras"],
         mode=cfg["mode"],
-        include_state=cfg.get("include_state", False),
     )
 
 
@@ -259,10 +259,10 @@ def record(
 
     cfg = {
         "task": task,
+        "include_state": bool(include_state),
         "heightmap_source": heightmap_source,
         "include_cameras": bool(include_cameras),
         "mode": seed_split,
-        "include_state": bool(include_state),
     }
     bar = None
     if progress:

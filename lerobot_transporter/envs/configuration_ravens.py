@@ -48,10 +48,10 @@ class RavensEnvConfig(EnvConfig):
         heightmap_source: ``cameras`` (three RGB-D cameras fused, as the paper) or
             ``orthographic`` (one top-down orthographic render, faster).
         include_cameras: also return raw 640x480 camera colour/depth images.
-        camera_noise: Gaussian camera noise (colour sigma 3, depth sigma 3 mm).
         include_state: also return the ground-truth object state as
             ``observation.environment_state`` (``schema`` "Environment state"; the input of the
             GT-State baselines, docs/baselines.md).
+        camera_noise: Gaussian camera noise (colour sigma 3, depth sigma 3 mm).
         mode: object split (``train``/``val``/``test``), e.g. assembling-kits test shapes.
         render_mode: ``rgb_array`` (the fused colour map as video frame).
     """
@@ -61,8 +61,8 @@ class RavensEnvConfig(EnvConfig):
     episode_length: int | None = None
     heightmap_source: str = "cameras"
     include_cameras: bool = False
-    camera_noise: bool = False
     include_state: bool = False
+    camera_noise: bool = False
     mode: str = "test"
     render_mode: str = "rgb_array"
     features: dict[str, PolicyFeature] = field(default_factory=_features)
@@ -101,9 +101,9 @@ class RavensEnvConfig(EnvConfig):
             "max_episode_steps": self.episode_length,
             "heightmap_source": self.heightmap_source,
             "include_cameras": self.include_cameras,
+            "include_state": self.include_state,
             "camera_noise": self.camera_noise,
             "mode": self.mode,
-            "include_state": self.include_state,
         }
 
 

@@ -60,9 +60,9 @@ class RavensEnv(gym.Env):
             orthographic camera (much faster; agreement with the camera path is tested).
         include_cameras: also return the raw camera colour/depth images (costs three
             640x480 renders per observation with the orthographic source).
-        camera_noise: Gaussian noise on camera colour (sigma 3) and depth (sigma 3 mm).
         include_state: also return ``environment_state``, the ground-truth object state
             (``schema`` "Environment state"; the GT-State baselines' input).
+        camera_noise: Gaussian noise on camera colour (sigma 3) and depth (sigma 3 mm).
         mode: object split for tasks that have one (``train``/``val``/``test``).
         hz: simulation rate (Hz).
     """
@@ -90,8 +90,8 @@ class RavensEnv(gym.Env):
         self.render_mode = render_mode
         self.heightmap_source = heightmap_source
         self.include_cameras = bool(include_cameras)
-        self.camera_noise = bool(camera_noise)
         self.include_state = bool(include_state)
+        self.camera_noise = bool(camera_noise)
         self.ravens_task = task_cls(mode=mode)
         #: Task name and language goal as plain strings (LeRobot reads both).
         self.task = task
