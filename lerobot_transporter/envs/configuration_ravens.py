@@ -49,6 +49,9 @@ class RavensEnvConfig(EnvConfig):
         heightmap_source: ``cameras`` (three RGB-D cameras fused, as the paper) or
             ``orthographic`` (one top-down orthographic render, faster).
         include_cameras: also return raw 640x480 camera colour/depth images.
+        include_state: also return the ground-truth object state as
+            ``observation.environment_state`` (``schema`` "Environment state"; the input of the
+            GT-State baselines, docs/baselines.md).
         camera_noise: Gaussian camera noise (colour sigma 3, depth sigma 3 mm).
         mode: object split (``train``/``val``/``test``), e.g. assembling-kits test shapes.
         render_mode: ``rgb_array`` (the fused colour map as video frame).
@@ -65,6 +68,7 @@ class RavensEnvConfig(EnvConfig):
     episode_length: int | None = None
     heightmap_source: str = "cameras"
     include_cameras: bool = False
+    include_state: bool = False
     camera_noise: bool = False
     mode: str = "test"
     render_mode: str = "rgb_array"
@@ -84,6 +88,12 @@ class RavensEnvConfig(EnvConfig):
         check_render_args(self.render_view, self.render_fps)
         if self.episode_length is not None and self.episode_length < 1:
             raise ValueError(f"env.episode_length: expected a positive number of steps, got {self.episode_length}")
+        if self.include_state:
+            from .state import task_env_state_dim
+
+            self.features[schema.OBS_ENV_STATE] = PolicyFeature(type=FeatureType.ENV,
+                                                                shape=(task_env_state_dim(self.task),))
+            self.features_map[schema.OBS_ENV_STATE] = schema.FEATURE_ENV_STATE
         register_envs()
 
     def create_envs(self, n_envs: int, use_async_envs: bool = False):
@@ -111,6 +121,7 @@ class RavensEnvConfig(EnvConfig):
             "max_episode_steps": self.episode_length,
             "heightmap_source": self.heightmap_source,
             "include_cameras": self.include_cameras,
+            "include_state": self.include_state,
             "camera_noise": self.camera_noise,
             "mode": self.mode,
         }
