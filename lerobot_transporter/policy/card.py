@@ -47,7 +47,7 @@ and height map.
 - **Policy type:** `transporter`, place head `{{ model.place_head }}`, {{ model.n_rotations }} rotations, crop {{ model.crop_size }} px, width divisor {{ model.width_divisor }}{% if model.attention_padding %}, attention padding `{{ model.attention_padding }}`{% endif %}{% if model.transport_query %}, transport query `{{ model.transport_query }}`{% endif %}
 {% if heightmap_source %}- **Observations:** `{{ heightmap_source }}` height maps (the env's `--env.heightmap_source`)
 {% endif %}{% if dataset %}- **Training data:** {% if dataset.hub %}[{{ dataset.repo_id }}](https://huggingface.co/datasets/{{ dataset.repo_id }}){% else %}`{{ dataset.repo_id }}`{% endif %}{% if dataset.episodes %}, episodes: {{ dataset.episodes }}{% endif %}{% if dataset.frames %}, frames: {{ dataset.frames }}{% endif %}
-{% endif %}{% if training %}- **Training:** {{ training.steps }} steps at batch {{ training.batch_size }}{% if training.seed is not none %}, seed {{ training.seed }}{% endif %}{% if training.lr %}, lr {{ training.lr }}{% endif %}, LeRobot {{ training.lerobot_version }}
+{% endif %}{% if training %}- **Training:** steps: {{ training.steps }}, batch size: {{ training.batch_size }}{% if training.seed is not none %}, seed {{ training.seed }}{% endif %}{% if training.lr %}, lr {{ training.lr }}{% endif %}, LeRobot {{ training.lerobot_version }}
 {% endif %}- **License:** Apache-2.0 (`{{ license }}`)
 - **Tags:** {% for t in tags %}`{{ t }}`{% if not loop.last %}, {% endif %}{% endfor %}
 
