@@ -25,7 +25,7 @@ from lerobot_transporter.policy.configuration_transporter import TransporterConf
 
 
 class OraclePolicy(PreTrainedPolicy):
-    """The task oracle as a LeRobot policy, for a SyncVectorEnv of Ravens envs: ``select_action``
+    """The task oracle as a LeRobot policy, for a vector env of Ravens envs: ``select_action``
     returns every sub-env's ``oracle_action()`` (a no-op far outside the workspace when it has none)."""
 
     config_class = TransporterConfig
@@ -59,8 +59,9 @@ class OraclePolicy(PreTrainedPolicy):
         return torch.from_numpy(np.stack(actions))
 
 
-def run_oracle_eval(task: str, seed: int, videos_dir: Path, view: str = "front", n_episodes: int = 1) -> dict:
-    """One (or more) oracle episodes through lerobot_eval.eval_policy; returns its info dict."""
+def run_oracle_eval(task: str, seed: int, videos_dir: Path, view: str = "front", n_episodes: int = 1,
+                    n_envs: int = 1, use_async_envs: bool = False) -> dict:
+    """Oracle episodes (all filmed) through lerobot_eval.eval_policy; returns its info dict."""
     from lerobot.envs.factory import make_env, make_env_config
     from lerobot.processor import PolicyProcessorPipeline
     from lerobot.processor.converters import policy_action_to_transition, transition_to_policy_action
@@ -69,7 +70,7 @@ def run_oracle_eval(task: str, seed: int, videos_dir: Path, view: str = "front",
 
     register_third_party_plugins()
     cfg = make_env_config("ravens", task=task, heightmap_source="orthographic", render_view=view)
-    vec = make_env(cfg, n_envs=1, use_async_envs=False)["ravens"][0]
+    vec = make_env(cfg, n_envs=n_envs, use_async_envs=use_async_envs)["ravens"][0]
     env_pre, env_post = cfg.get_env_processors()
     pre = PolicyProcessorPipeline(steps=[])
     post = PolicyProcessorPipeline(steps=[], to_transition=policy_action_to_transition,

@@ -59,6 +59,7 @@ def test_front_view_captures_the_arm_moving_during_the_step(monkeypatch):
     try:
         u = env.unwrapped
         assert env.metadata["render_fps"] == VIDEO_FPS == 24 and u.video.every == 480 // 24
+        u.video.keep_step_frames = True
         env.reset(seed=0)
         first = env.render()
         assert first.shape == FRONT_SHAPE and first.dtype == np.uint8
@@ -68,7 +69,7 @@ def test_front_view_captures_the_arm_moving_during_the_step(monkeypatch):
         frames = u.video.step_frames
         sim_steps = u.world.steps - steps0
         # one frame every 20 simulation steps of the primitive and settling, plus the end state
-        assert len(frames) == sim_steps // 20 + 1 and len(frames) > 30
+        assert len(frames) == u.video.step_captures == sim_steps // 20 + 1 and len(frames) > 30
         assert all(f.shape == FRONT_SHAPE and f.dtype == np.uint8 for f in frames)
         moved = [np.abs(a.astype(np.int16) - b).mean() > 0.1 for a, b in zip(frames, frames[1:])]
         assert np.mean(moved) > 0.8, "the arm should move between most captures"
@@ -90,7 +91,8 @@ def test_front_view_video_decodes_to_its_frames(tmp_path):
         env.reset(seed=0)
         env.render()
         env.step(u.oracle_action())
-        n = 1 + len(u.video.step_frames)
+        assert u.video.step_frames == []  # kept only when asked (keep_step_frames)
+        n = 1 + u.video.step_captures
         path = u.pop_render_videos()[0].save(tmp_path / "episode.mp4")
     finally:
         env.close()
@@ -109,7 +111,7 @@ def test_front_view_without_render_captures_nothing(monkeypatch):
         env.reset(seed=0)
         _, reward, *_ = env.step(u.oracle_action())  # nobody asked for a frame
         assert reward == pytest.approx(1.0)
-        assert renders == [] and u.video.step_frames == [] and u.world.on_step is None
+        assert renders == [] and u.video.step_captures == 0 and u.world.on_step is None
         assert u.pop_render_videos() == []
         u.limit_render_videos(0)  # a video budget of 0: render() shows the view but records nothing
         env.reset(seed=1)
@@ -185,6 +187,20 @@ def test_lerobot_eval_front_view_writes_the_whole_episode(lerobot_eval, tmp_path
     # the reset frame and the frames of the (final, successful) pick-and-place: ~1.8 s at 24 fps
     assert len(frames) > 30
     assert np.abs(frames[-1].astype(np.int16) - frames[0]).mean() > 1  # the block has moved
+
+
+def test_lerobot_eval_front_view_with_async_envs_writes_one_video_per_sub_env(lerobot_eval, tmp_path):
+    """The default for --eval.batch_size > 1: the sub-envs run in other processes."""
+    script = _eval_script()
+    info = script.run_oracle_eval("block-insertion", 0, tmp_path, view="front", n_episodes=2, n_envs=2,
+                                  use_async_envs=True)
+    assert len(info["video_paths"]) == 2
+    firsts = []
+    for path in info["video_paths"]:
+        frames, fps = script.read_video(Path(path))
+        assert fps == 24 and frames[0].shape == FRONT_SHAPE and len(frames) > 30
+        firsts.append(frames[0])
+    assert np.abs(firsts[0].astype(np.int16) - firsts[1]).mean() > 0.1  # two seeds, two scenes
 
 
 def test_write_video_hook_passes_other_frames_through(lerobot_eval, tmp_path):

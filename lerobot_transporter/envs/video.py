@@ -8,8 +8,8 @@ state at the end of the step. At the default ``VIDEO_FPS`` = 24 and 480 Hz that 
 every 20 simulation steps, so the video plays in simulated real time: a block-insertion
 pick-and-place (about 850 simulation steps) is some 44 frames, 1.8 s. ``metadata["render_fps"]``
 is that capture rate. The frames of an episode are encoded as they come (libx264, as
-LeRobot's ``write_video``) into an in-memory MP4, so memory stays at the encoded size; the raw
-frames of the last step stay in ``EpisodeVideo.step_frames``.
+LeRobot's ``write_video``) into an in-memory MP4, so memory stays at the encoded size
+(``EpisodeVideo.keep_step_frames = True`` also keeps the raw frames of the last step).
 
 Nothing is rendered unless a video was asked for: the default view (``topdown``) keeps
 ``render()`` as it was (the observation's colour map, no capture, no hook), and with a camera
@@ -128,12 +128,16 @@ class EpisodeVideo:
         self.every = int(hz) // self.fps
         #: Videos still to record (None: every episode whose render() is called).
         self.episodes_left: int | None = None
+        #: Keep the raw frames of the last step in ``step_frames`` (off: 0.9 MB a frame).
+        self.keep_step_frames = False
         #: Raw frames captured during the last step (uint8 (480, 640, 3) each, end state last).
         self.step_frames: list[np.ndarray] = []
         self._frame: np.ndarray | None = None  # the current view, while the scene is unchanged
         self._mp4: _Mp4 | None = None
         self._key = ""
         self._finished: list[EpisodeClip] = []
+        #: Frames captured during the last step.
+        self.step_captures = 0
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -149,8 +153,10 @@ class EpisodeVideo:
         return render_camera(world.client, self.camera)[0]
 
     def _add(self, frame: np.ndarray) -> None:
-        self.step_frames.append(frame)
+        if self.keep_step_frames:
+            self.step_frames.append(frame)
         self._mp4.add(frame)
+        self.step_captures += 1
 
     # ------------------------------------------------------------ env hooks
     def render(self, world) -> np.ndarray:
@@ -169,9 +175,9 @@ class EpisodeVideo:
     def begin_step(self, world) -> None:
         """Before a step's primitive: capture every ``every`` simulation steps from here on."""
         self._frame = None
+        self.step_frames, self.step_captures = [], 0
         if self._mp4 is None:
             return
-        self.step_frames = []
         start = world.steps
 
         def on_step(steps: int) -> None:
