@@ -312,8 +312,9 @@ def failure_paragraph(row: dict, analysis: dict) -> str:
     s = analysis["summary"]
     steps = sum(s["outcomes"].values())
     share = {o: (100 * c / steps if steps else 0.0) for o, c in s["outcomes"].items()}
-    worst = max(s["by_step"].items(), key=lambda kv: sum(v for o, v in kv[1].items() if o != "rewarded"),
-                default=None)
+    # the first step at which most of the episodes that reached it earned nothing
+    stall = next(((k, c) for k, c in sorted(s["by_step"].items(), key=lambda kv: int(kv[0]))
+                  if 2 * (sum(c.values()) - c["rewarded"]) > sum(c.values())), None)
     f = s["first_action"]
     text = (f"**{row['task']}, {row['demos']} demos (seed {row['seed']}):** {100 * row['test']:.1f} against the "
             f"paper's {published('TN', row['task'], row['demos']):g}. On {s['episodes']} test episodes "
@@ -321,10 +322,10 @@ def failure_paragraph(row: dict, analysis: dict) -> str:
             f"{steps} steps: {share['rewarded']:.0f}% earned reward, {share['pick missed']:.0f}% picked where no "
             f"object was, {share['place wrong']:.0f}% picked an object but earned nothing, "
             f"{share['refused']:.0f}% were outside the workspace.")
-    if worst is not None:
-        k, c = worst
-        text += (f" Most unrewarded steps are step {int(k) + 1} ({sum(v for o, v in c.items() if o != 'rewarded')} of "
-                 f"{sum(c.values())} episodes that reached it).")
+    if stall is not None:
+        k, c = stall
+        text += (f" Step {int(k) + 1} is the first at which most episodes earned nothing "
+                 f"({sum(c.values()) - c['rewarded']} of the {sum(c.values())} that reached it).")
     if f.get("pick_error_mm") is not None:
         text += (f" First action against the oracle's (medians): pick {f['pick_error_mm']} mm, place "
                  f"{f['place_error_mm']} mm, place yaw {f['place_yaw_error_deg']} deg off.")
@@ -347,20 +348,29 @@ def failure_section(data: dict, recipe: str, root: Path = FAILURES) -> list[str]
     return lines
 
 
+def _relative(path) -> str:
+    """``path`` relative to the repository when it is inside it (commands in the results read the same
+    on every machine)."""
+    p = Path(path).resolve()
+    return str(p.relative_to(ROOT)) if ROOT in p.parents else str(path)
+
+
 def analyse(data: dict, episodes: int, root: Path = FAILURES) -> None:
     """benchmarks/failure_analysis.py on the tested checkpoint of every trailing cell without one."""
     for r in data["cells"]:
         path = failure_path(r, root)
         if not trailing(r) or path.is_file():
             continue
-        if not r.get("checkpoint") or not Path(r["checkpoint"]).is_dir():
+        ckpt = Path(r.get("checkpoint") or "")
+        ckpt = ckpt if ckpt.is_absolute() else ROOT / ckpt
+        if not r.get("checkpoint") or not ckpt.is_dir():
             print(f"ravens_table: {r['task']} x{r['demos']} seed {r['seed']}: checkpoint {r.get('checkpoint')} "
                   "is not on this machine; skipped", flush=True)
             continue
         recipe = data["recipes"][r["recipe"]]
-        argv = ["--checkpoint", r["checkpoint"], "--task", r["task"], "--episodes", str(episodes),
-                "--heightmap-source", recipe["heightmap_source"], "--out", str(path.with_suffix(".md"))]
-        subprocess.run([sys.executable, str(ROOT / "benchmarks" / "failure_analysis.py"), *argv], check=True)
+        argv = ["--checkpoint", _relative(ckpt), "--task", r["task"], "--episodes", str(episodes),
+                "--heightmap-source", recipe["heightmap_source"], "--out", _relative(path.with_suffix(".md"))]
+        subprocess.run([sys.executable, str(ROOT / "benchmarks" / "failure_analysis.py"), *argv], check=True, cwd=ROOT)
         result = json.loads(path.read_text())
         result["command"] = "python benchmarks/failure_analysis.py " + " ".join(argv)
         path.write_text(json.dumps(result, indent=1) + "\n")
@@ -414,7 +424,8 @@ def run_cells(args) -> None:
                 cell = {"recipe": recipe.name, "task": task, "demos": n, "seed": seed, "test": row["test"],
                         "test_completion": row.get("test_completion"), "val": row["val"],
                         "best_step": row["best_step"], "train_s": row["train_s"],
-                        "test_eval_ep_s": row.get("test_eval_ep_s"), "checkpoint": row.get("checkpoint"),
+                        "test_eval_ep_s": row.get("test_eval_ep_s"),
+                        "checkpoint": row.get("checkpoint") and _relative(row["checkpoint"]),
                         "cpu": cpu_model(),
                         "date": datetime.date.today().isoformat(), "commit": _commit(),
                         "command": f"python benchmarks/ravens_table.py run --recipe {recipe.name} --tasks {task} "

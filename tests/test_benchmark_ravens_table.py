@@ -138,5 +138,5 @@ def test_trailing_cells_get_their_failure_analysis_in_the_page(rt, tmp_path):
     text = "\n".join(rt.failure_section(data, "cpu-v1", tmp_path))
     assert "**towers-of-hanoi, 10 demos (seed 1000):** 50.0 against the paper's 83.9." in text
     assert "60% earned reward, 10% picked where no object was, 30% picked an object but earned nothing" in text
-    assert "Most unrewarded steps are step 2 (3 of 4 episodes that reached it)." in text
+    assert "Step 2 is the first at which most episodes earned nothing (3 of the 4 that reached it)." in text
     assert "block-insertion" not in text
