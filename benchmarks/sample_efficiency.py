@@ -107,14 +107,14 @@ def evaluate(ckpt: Path, task: str, args, seed: int, n: int, out: Path) -> float
 
 def pose_errors(ckpt: Path, task: str, args, seed: int, n: int) -> dict[str, float]:
     """Mean absolute errors of the first place pose ``select_action`` predicts vs the oracle's,
-    over ``n`` episodes from ``seed``: z [mm] and yaw, roll, pitch, tilt [deg] (``labels.se3_pose_errors``)."""
+    over ``n`` episodes from ``seed``: z [mm] and yaw, roll, pitch, tilt [deg] (``se3_labels.se3_pose_errors``)."""
     import math
 
     import gymnasium as gym
     import torch
 
     from lerobot_transporter.envs import gym_id
-    from lerobot_transporter.policy.labels import se3_pose_errors
+    from lerobot_transporter.policy.se3_labels import se3_pose_errors
     from lerobot_transporter.viz.qmaps import observation_batch
     from lerobot_transporter.viz.wrapper import load_policy, split_observation
 

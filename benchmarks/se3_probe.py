@@ -11,7 +11,7 @@ Every ``--eval-every`` steps it reports, on the last ``--heldout`` episodes of t
 (never trained on) and on the training frames without augmentation:
 
 * ``head``: mean absolute errors of the head's output (the window-averaged MLP values, as
-  ``select_action`` uses them) in the benchmark's terms (``labels.se3_pose_errors``: z [mm],
+  ``select_action`` uses them) in the benchmark's terms (``se3_labels.se3_pose_errors``: z [mm],
   Euler roll / pitch [deg], and the yaw-free tilt [deg] = the angle between the swings);
 * ``linear``: the same errors for a least-squares line per DoF fitted on the training frames'
   window-averaged correlation values (the MLP inputs): what the learnt features hold, free of
@@ -94,14 +94,9 @@ def main(argv=None) -> int:
     from tqdm import tqdm
 
     from lerobot_transporter.policy import TransporterConfig, TransporterPolicy
-    from lerobot_transporter.policy.labels import (
-        perturb,
-        se3_labels,
-        se3_labels_to_action,
-        se3_pose_errors,
-        transform_yaw,
-    )
+    from lerobot_transporter.policy.augmentation import perturb, transform_yaw
     from lerobot_transporter.policy.networks import SE3_DOFS
+    from lerobot_transporter.policy.se3_labels import se3_labels, se3_labels_to_action, se3_pose_errors
 
     torch.manual_seed(args.seed)
     fields = {}

@@ -7,6 +7,8 @@ heightmap pixels as (row, col) with row along +y and col along +x.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .schema import BOUNDS, HEIGHTMAP_SHAPE, PIXEL_SIZE
@@ -33,16 +35,17 @@ def pix_to_xyz(pixel, height: np.ndarray | float, bounds=BOUNDS, pixel_size: flo
     return np.array([x, y, z], dtype=np.float64)
 
 
-def xyz_to_pix(position, bounds=BOUNDS, pixel_size: float = PIXEL_SIZE, clip: bool = True) -> tuple[int, int]:
+def xyz_to_pix(position, bounds=BOUNDS, pixel_size: float = PIXEL_SIZE, clip: bool = True,
+               shape=HEIGHTMAP_SHAPE) -> tuple[int, int]:
     """World point (x, y[, z]) -> heightmap pixel (row, col), by rounding.
 
-    With ``clip`` the pixel is clipped into the heightmap.
+    With ``clip`` the pixel is clipped into the ``shape = (rows, cols)`` heightmap.
     """
     col = int(np.round((position[0] - bounds[0, 0]) / pixel_size))
     row = int(np.round((position[1] - bounds[1, 0]) / pixel_size))
     if clip:
-        row = int(np.clip(row, 0, HEIGHTMAP_SHAPE[0] - 1))
-        col = int(np.clip(col, 0, HEIGHTMAP_SHAPE[1] - 1))
+        row = int(np.clip(row, 0, shape[0] - 1))
+        col = int(np.clip(col, 0, shape[1] - 1))
     return row, col
 
 
@@ -146,6 +149,34 @@ def quat_from_yaw(yaw: float) -> np.ndarray:
 def yaw_from_quat(q) -> float:
     """Yaw (rotation about world z, radians in (-pi, pi]) of a quaternion."""
     return float(euler_from_quat(q)[2])
+
+
+def swing_twist(q) -> tuple[np.ndarray, float]:
+    """Quaternion -> (swing rotation vector (2,) [rad] about world x and y, twist [rad]).
+
+    ``q = swing * Rz(twist)``: the twist is the rotation about world z, the swing a rotation
+    by ``|v|`` about the horizontal axis ``(v, 0) / |v|``. Inverse of ``quat_from_swing_twist``.
+    """
+    x, y, z, w = quat_normalize(q)
+    n = math.hypot(z, w)
+    twist = np.array([0.0, 0.0, z / n, w / n]) if n > 1e-12 else np.array([0.0, 0.0, 0.0, 1.0])
+    s = quat_multiply(np.array([x, y, z, w]), quat_inverse(twist))
+    if s[3] < 0:
+        s = -s
+    v = s[:2]
+    sn = float(np.linalg.norm(v))
+    angle = 2.0 * math.atan2(sn, s[3])
+    return (v * (angle / sn) if sn > 1e-12 else np.zeros(2)), 2.0 * math.atan2(twist[2], twist[3])
+
+
+def quat_from_swing_twist(swing, twist: float) -> np.ndarray:
+    """(rotation vector (2,) [rad] about world x and y, twist [rad] about z) -> quaternion
+    ``swing * Rz(twist)``; inverse of ``swing_twist``."""
+    v = np.asarray(swing, dtype=np.float64)
+    angle = float(np.linalg.norm(v))
+    axis = v / angle if angle > 1e-12 else np.zeros(2)
+    s = np.array([*(axis * math.sin(angle / 2)), 0.0, math.cos(angle / 2)])
+    return quat_multiply(s, quat_from_yaw(twist))
 
 
 def quat_rotate(q, v) -> np.ndarray:

@@ -14,15 +14,9 @@ import torch
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
 
+from lerobot_transporter.geometry_torch import quat_from_yaw, yaw_from_quat
 from lerobot_transporter.policy import TransporterConfig
-from lerobot_transporter.policy.labels import (
-    action_to_labels,
-    labels_to_action,
-    pad_and_normalize,
-    perturb,
-    quat_from_yaw,
-    yaw_from_quat,
-)
+from lerobot_transporter.policy.augmentation import perturb
 from lerobot_transporter.policy.modeling_transporter import TransporterPolicy
 from lerobot_transporter.policy.networks import (
     ResNet43_8s,
@@ -31,6 +25,8 @@ from lerobot_transporter.policy.networks import (
     correlate_reference,
     rotated_crops,
 )
+from lerobot_transporter.policy.preprocessing import pad_and_normalize
+from lerobot_transporter.policy.se2_labels import action_to_labels, labels_to_action
 
 # one thread: the CI machine has 2 shared cores, and thread contention costs far more than it gains
 torch.set_num_threads(1)

@@ -18,21 +18,18 @@ import pytest
 import torch
 
 from lerobot_transporter import geometry as geo
+from lerobot_transporter.geometry import quat_from_swing_twist, swing_twist
 from lerobot_transporter.policy import TransporterConfig
-from lerobot_transporter.policy.labels import (
-    action_to_labels,
+from lerobot_transporter.policy.augmentation import (
     image_transform_matrix,
-    quat_from_swing_twist,
-    se3_labels,
-    se3_labels_to_action,
-    se3_pose_errors,
-    swing_twist,
     transform_pixels,
     transform_yaw,
     warp_nearest,
 )
 from lerobot_transporter.policy.modeling_transporter import TransporterPolicy
 from lerobot_transporter.policy.networks import SE3_DOFS, correlate_reference, correlate_window
+from lerobot_transporter.policy.se2_labels import action_to_labels
+from lerobot_transporter.policy.se3_labels import se3_labels, se3_labels_to_action, se3_pose_errors
 
 torch.set_num_threads(1)
 
@@ -363,8 +360,8 @@ def test_separate_regression_query_on_window_crops_only():
     T = policy.transport
     raw, _ = policy.inputs(random_batch(cfg, 2))
     p0, p1, rot = torch.tensor([[10, 5], [60, 30]]), torch.tensor([[2, 38], [40, 20]]), torch.tensor([0, 11])
-    from lerobot_transporter.policy.labels import pad_and_normalize
     from lerobot_transporter.policy.networks import rotated_crops, window_indices
+    from lerobot_transporter.policy.preprocessing import pad_and_normalize
     with torch.no_grad():
         preds, valid = T.regress(raw, p0, p1, rot, correlation="fft")
         x = pad_and_normalize(raw, T.pad, T.pad)

@@ -16,10 +16,10 @@ import torch.nn.functional as F
 from torch import nn
 
 from lerobot_transporter.policy import precision
-from lerobot_transporter.policy.labels import pad_and_normalize
 from lerobot_transporter.policy.modeling_transporter import TransporterPolicy
 from lerobot_transporter.policy.networks import correlate_reference, query_window, rotated_crops
 from lerobot_transporter.policy.optim import TransporterAdamConfig
+from lerobot_transporter.policy.preprocessing import pad_and_normalize
 
 from test_policy import random_batch, tiny_config
 

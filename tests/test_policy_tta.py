@@ -12,7 +12,7 @@ import torch
 from torch import nn
 
 from lerobot_transporter.policy import TransporterConfig
-from lerobot_transporter.policy.labels import transform_pixels
+from lerobot_transporter.policy.augmentation import transform_pixels
 from lerobot_transporter.policy.modeling_transporter import TransporterPolicy
 
 torch.set_num_threads(1)

@@ -18,8 +18,8 @@ import torch
 
 from lerobot_transporter import schema
 from lerobot_transporter.policy import TransporterConfig
-from lerobot_transporter.policy.labels import action_to_labels
 from lerobot_transporter.policy.modeling_transporter import TransporterPolicy
+from lerobot_transporter.policy.se2_labels import action_to_labels
 from lerobot_transporter.viz.qmaps import action_to_pixels, compute_qmaps, compute_qmaps_single, observation_batch
 
 torch.set_num_threads(1)

@@ -93,7 +93,7 @@ class TransporterConfig(PreTrainedConfig):
             the argmax at inference) and mapped value by value through one MLP per DoF.
             The place pose gets z [m, absolute world height] and a tilt (roll, pitch [rad],
             in ``se3_tilt_frame``) of the rotation relative to a pick at identity orientation
-            (``labels.se3_labels``).
+            (``se3_labels.se3_labels``).
         se3_tilt_frame: how the place rotation R is split into the yaw (the bin) and the
             regressed roll / pitch. "world" (default): swing-twist about world z,
             ``R = S Rz(yaw)``, S the rotation by the vector (roll, pitch, 0) [rad] in world

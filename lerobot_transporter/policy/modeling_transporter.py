@@ -4,14 +4,14 @@
 * place = ``Transport``: key FCN on the padded input, query FCN on 36 rotated crops around
   the pick, cross-correlation -> (36, H, W) logits, softmax over all of them.
 
-Training labels come from the 14-number action inside ``forward`` (``labels.action_to_labels``);
-the random SE(2) augmentation (``labels.perturb``) is applied there too, to image and labels
+Training labels come from the 14-number action inside ``forward`` (``se2_labels.action_to_labels``);
+the random SE(2) augmentation (``augmentation.perturb``) is applied there too, to image and labels
 together. The pick and place losses are summed: their parameters are disjoint, so one Adam on
 the sum equals the paper's two optimisers. No simulator is imported here.
 
 With ``place_head="se3"`` the place head is ``TransportSE3`` (24-channel FCNs): the SE(2)
 logits as above from channels 0:3, plus z / roll / pitch regressed in a window around the
-place (``labels.se3_labels`` gives the targets, after the augmentation's world yaw), with
+place (``se3_labels.se3_labels`` gives the targets, after the augmentation's world yaw), with
 ``se3_loss_weight`` x Huber losses added per DoF.
 
 Inference (``select_action``) takes the argmax of ``pick_distribution`` and then of
@@ -28,20 +28,12 @@ import torch.nn.functional as F
 from lerobot.policies.pretrained import PreTrainedPolicy
 from torch import Tensor
 
+from .augmentation import image_transform_matrix, perturb, transform_pixels, transform_yaw, warp_nearest
 from .configuration_transporter import ACTION_DIM, ACTION_KEY, TransporterConfig
-from .labels import (
-    action_to_labels,
-    image_transform_matrix,
-    labels_to_action,
-    perturb,
-    se3_labels,
-    se3_labels_to_action,
-    transform_pixels,
-    transform_yaw,
-    warp_nearest,
-)
 from .networks import SE3_DOFS, Attention, ResNet43_8s, Transport, TransportSE3, scaled_widths
 from .precision import fcn_dtype, guard_ambient_autocast
+from .se2_labels import action_to_labels, labels_to_action
+from .se3_labels import se3_labels, se3_labels_to_action
 
 
 class TransporterPolicy(PreTrainedPolicy):
@@ -293,7 +285,7 @@ class TransporterPolicy(PreTrainedPolicy):
 
     def view_transforms(self, batch_size: int) -> list[Tensor]:
         """The ``test_time_rotations`` scene rotations as (B, 3, 3) float64 pixel transforms
-        (``labels.image_transform_matrix`` layout): view k rotates the image about its centre by
+        (``augmentation.image_transform_matrix`` layout): view k rotates the image about its centre by
         k * 360 / K deg; view 0 is the identity."""
         h, w = self.config.image_shape
         k = self.config.test_time_rotations

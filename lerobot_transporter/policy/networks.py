@@ -14,7 +14,7 @@ import torch.nn.functional as F
 import torch.utils.checkpoint
 from torch import Tensor, nn
 
-from .labels import pad_and_normalize
+from .preprocessing import pad_and_normalize
 
 #: Stage widths of ResNet43_8s at paper size: stem, 5 encoder stages (64 s1, 128 s2, 256 s2,
 #: 512 s2, 256 s1), 2 decoder stages after upsampling (128, 64) and the final stage (16).

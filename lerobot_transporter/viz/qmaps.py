@@ -6,7 +6,7 @@ Uses only the policy's public pieces: ``policy.inputs(batch)`` -> (raw (B, 6, H,
 pixel and bin, and ``policy.action_from_pixels``: the very computation ``select_action`` makes,
 so the maps are the ones the policy acted on (view-averaged when the policy's
 ``test_time_rotations`` > 1); pixel / yaw conversions come from
-``lerobot_transporter.policy.labels``.
+``lerobot_transporter.geometry_torch``.
 
 Conventions (``lerobot_transporter/schema.py``): pixels are ``(row, col)``, row along world +y,
 col along world +x; height maps in millimetres. Probabilities are the softmax the policy is
@@ -57,7 +57,7 @@ class QMaps:
 
 
 def bin_to_yaw(place_bin: int, n_rotations: int) -> float:
-    """Rotation bin -> object rotation (rad) in (-pi, pi], as ``labels.labels_to_action``."""
+    """Rotation bin -> object rotation (rad) in (-pi, pi], as ``se2_labels.labels_to_action``."""
     yaw = -float(place_bin) * 2.0 * math.pi / n_rotations
     return float(math.atan2(math.sin(yaw), math.cos(yaw)))
 
@@ -141,17 +141,17 @@ class ActionPixels:
 
 def action_to_pixels(action, bounds=schema.BOUNDS, pixel_size: float = schema.PIXEL_SIZE,
                      shape: tuple[int, int] = schema.HEIGHTMAP_SHAPE) -> ActionPixels:
-    """World action (14,) -> ``ActionPixels`` (uses ``policy.labels`` for the conversions)."""
+    """World action (14,) -> ``ActionPixels`` (``geometry_torch`` does the conversions)."""
     import torch
 
-    from ..policy.labels import xy_to_pixel, yaw_from_quat
+    from ..geometry_torch import xyz_to_pix, yaw_from_quat
 
     a = torch.as_tensor(np.asarray(action, dtype=np.float64)).reshape(-1)
     if a.shape[0] != schema.ACTION_DIM:
         raise ValueError(f"action: expected {schema.ACTION_DIM} numbers, got shape {tuple(a.shape)}")
     b = np.asarray(bounds, dtype=np.float64).reshape(3, 2)
-    p0 = xy_to_pixel(a[0:2], b, pixel_size, shape)
-    p1 = xy_to_pixel(a[7:9], b, pixel_size, shape)
+    p0 = xyz_to_pix(a[0:2], b, pixel_size, shape=shape)
+    p1 = xyz_to_pix(a[7:9], b, pixel_size, shape=shape)
     yaw = float(yaw_from_quat(a[10:14]) - yaw_from_quat(a[3:7]))
     yaw = math.atan2(math.sin(yaw), math.cos(yaw))
     return ActionPixels((int(p0[0]), int(p0[1])), (int(p1[0]), int(p1[1])), yaw)
