@@ -20,15 +20,15 @@ import numpy as np
 
 
 def _episode(job):
-    task, seed, mode = job
+    task, seed, split = job
     import gymnasium as gym
 
     import lerobot_transporter.envs  # noqa: F401
     from lerobot_transporter.envs import gym_id
 
-    env = _ENVS.get((task, mode))
+    env = _ENVS.get((task, split))
     if env is None:
-        env = _ENVS[(task, mode)] = gym.make(gym_id(task), heightmap_source="orthographic", mode=mode)
+        env = _ENVS[(task, split)] = gym.make(gym_id(task), heightmap_source="orthographic", split=split)
     t0 = time.perf_counter()
     env.reset(seed=seed)
     total, done = 0.0, False
@@ -47,19 +47,23 @@ _ENVS: dict = {}
 
 def main(argv=None) -> None:
     from lerobot_transporter.envs import TASKS
+    from lerobot_transporter.schema import SPLITS
+    from lerobot_transporter.scripts import DeprecatedAlias
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--tasks", nargs="*", default=list(TASKS))
     ap.add_argument("--seeds", type=int, default=100, help="episodes per task (train seeds 0, 2, ...)")
     ap.add_argument("--workers", type=int, default=2, help="worker processes")
-    ap.add_argument("--mode", default="train", choices=["train", "val", "test"])
+    ap.add_argument("--split", default="train", choices=SPLITS, help="env object split")
+    ap.add_argument("--mode", dest="split", choices=SPLITS, action=DeprecatedAlias, new_flag="--split",
+                    help=argparse.SUPPRESS)
     ap.add_argument("--out", default=None, help="also write the markdown table here")
     args = ap.parse_args(argv)
 
     header = [
         f"Command: `python benchmarks/oracle_success.py {' '.join(argv if argv is not None else sys.argv[1:])}`",
         f"Machine: {platform.machine()}, Python {platform.python_version()}; {args.seeds} train seeds per task, "
-        f"mode {args.mode}; seconds per episode with {args.workers} worker processes sharing the CPU.",
+        f"split {args.split}; seconds per episode with {args.workers} worker processes sharing the CPU.",
         "",
         "| task | episodes | success (total > 0.99) | mean total reward | s/episode | failing seeds |",
         "|---|---|---|---|---|---|",
@@ -71,7 +75,7 @@ def main(argv=None) -> None:
     # Task by task, each row printed and written as soon as its seeds are done.
     with mp.get_context("spawn").Pool(args.workers) as pool:
         for task in args.tasks:
-            jobs = [(task, 2 * i, args.mode) for i in range(args.seeds)]
+            jobs = [(task, 2 * i, args.split) for i in range(args.seeds)]
             rows = sorted((seed, total, sec) for _, seed, total, sec in pool.imap_unordered(_episode, jobs, chunksize=1))
             totals = np.array([r[1] for r in rows])
             fails = [str(r[0]) for r in rows if r[1] <= 0.99]

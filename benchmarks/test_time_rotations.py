@@ -50,7 +50,7 @@ def main(argv=None) -> None:
 
     torch.set_num_threads(1)
     policy = load_policy(args.policy_path, device=args.device)
-    env = gym.make(gym_id(args.task), heightmap_source=args.heightmap_source, mode="test")
+    env = gym.make(gym_id(args.task), heightmap_source=args.heightmap_source, split="test")
     rewards = {k: [] for k in args.views}
     seconds = {k: 0.0 for k in args.views}
     try:

@@ -58,6 +58,10 @@ HEIGHTMAP_SHAPE = (320, 160)
 HEIGHTMAP_ROWS, HEIGHTMAP_COLS = HEIGHTMAP_SHAPE
 #: Millimetres per metre: the unit of the ``heightmap`` observation key.
 HEIGHT_SCALE_MM = 1000.0
+#: The object splits (``split``: the env's objects and the recorder's seed range; datasets
+#: store each episode's as ``ravens/split``). Only assembling-kits draws other objects in
+#: ``test``.
+SPLITS = ("train", "val", "test")
 
 # --------------------------------------------------------------------------------------
 # Action layout

@@ -64,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
         label = str(args.policy_path)
     written = []
     for task in args.tasks:
-        env = gym.make(gym_id(task), heightmap_source=args.heightmap_source, mode="test")
+        env = gym.make(gym_id(task), heightmap_source=args.heightmap_source, split="test")
         try:
             obs, _ = env.reset(seed=args.seed)
             rows = []

@@ -70,14 +70,14 @@ class FakeEnv:
         self.world = FakeWorld()
 
 
-def oracle_total(task: str, seed: int, mode: str = "train") -> float:
+def oracle_total(task: str, seed: int, split: str = "train") -> float:
     """Total reward of one oracle episode of ``task`` (orthographic maps), env closed after."""
     import gymnasium as gym
 
     import lerobot_transporter.envs  # noqa: F401
     from lerobot_transporter.envs import gym_id
 
-    env = gym.make(gym_id(task), heightmap_source="orthographic", mode=mode)
+    env = gym.make(gym_id(task), heightmap_source="orthographic", split=split)
     try:
         return run_oracle(env, seed)[0]
     finally:

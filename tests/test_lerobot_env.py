@@ -109,6 +109,6 @@ def test_per_task_env_presets_parse_like_their_configs():
     cfg = draccus.parse(Cli, args=["--env.type=ravens_kitting", "--env.heightmap_source=orthographic"]).env
     assert isinstance(cfg, RavensEnvConfig) and cfg.type == "ravens_kitting"
     assert cfg.task == "assembling-kits" and cfg.gym_id == "ravens/assembling-kits-v1"
-    assert cfg.heightmap_source == "orthographic" and cfg.gym_kwargs["mode"] == "test"
+    assert cfg.heightmap_source == "orthographic" and cfg.gym_kwargs["split"] == "test"
     with pytest.raises(ValueError, match=r"ravens_kitting.*'assembling-kits'.*ravens_block_insertion"):
         make_env_config("ravens_kitting", task="block-insertion")

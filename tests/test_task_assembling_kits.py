@@ -61,7 +61,7 @@ def test_fold_yaw_towards():
     assert fold_yaw_towards(-2.0, 0.5, math.pi) == pytest.approx(0.5 - math.pi)
 
 
-def test_modes_draw_from_disjoint_shape_sets():
+def test_splits_draw_from_disjoint_shape_sets():
     train, val, test = AssemblingKits("train"), AssemblingKits("val"), AssemblingKits("test")
     assert set(train.shape_ids()) == set(range(14)) == set(val.shape_ids())
     assert set(test.shape_ids()) == set(range(14, 20))
@@ -99,19 +99,19 @@ def test_written_obj_files(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed, mode", [(0, "train"), (1, "train"), (2, "test"), (3, "test")])
-def test_oracle_solves(seed, mode):
-    assert oracle_total("assembling-kits", seed, mode) > 0.99
+@pytest.mark.parametrize("seed, split", [(0, "train"), (1, "train"), (2, "test"), (3, "test")])
+def test_oracle_solves(seed, split):
+    assert oracle_total("assembling-kits", seed, split) > 0.99
 
 
-def test_same_seed_same_scene_and_test_mode_uses_test_shapes():
+def test_same_seed_same_scene_and_test_split_uses_test_shapes():
     import gymnasium as gym
 
     import lerobot_transporter.envs  # noqa: F401
 
     states = []
     for _ in range(2):
-        env = gym.make("ravens/assembling-kits-v1", heightmap_source="orthographic", mode="test")
+        env = gym.make("ravens/assembling-kits-v1", heightmap_source="orthographic", split="test")
         obs, info = env.reset(seed=7)
         assert set(env.unwrapped.ravens_task.shapes) <= set(range(14, 20))
         states.append((obs["heightmap"].copy(), info["object_poses"].copy()))

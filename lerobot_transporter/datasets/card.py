@@ -61,7 +61,7 @@ def card_description(root: str | Path) -> str:
         f"- episodes: {info['total_episodes']}, frames: {info['total_frames']}, fps: {info['fps']}",
         f"- oracle successes (total reward > 0.99): {n_success} of {len(eps)}"
         + ("" if ident.get("keep_failures") else " (failures are not kept)"),
-        f"- seed split: `{ident.get('seed_split')}` (env object split `mode={ident.get('seed_split')}`), "
+        f"- seed split: `{ident.get('seed_split')}` (env object split `split={ident.get('seed_split')}`), "
         f"seeds {ident.get('first_seed')} + 2 i; recorded seeds {min(seeds) if seeds else '-'} .. {max(seeds) if seeds else '-'}",
         f"- heightmap source: `{ident.get('heightmap_source')}`, raw cameras: {ident.get('include_cameras')}",
         "- per-episode metadata: columns `ravens/seed`, `ravens/split`, `ravens/total_reward`, "

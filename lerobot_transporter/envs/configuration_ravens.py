@@ -14,8 +14,10 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 
 from .. import schema
+from ..schema import SPLITS
 from . import GYM_NAMESPACE, TASK_SHORT_NAMES, TASKS, get_task_class, gym_id, register_envs
 from .gym_env import HEIGHTMAP_SOURCES, RENDER_FPS
+from .tasks.base import resolve_split
 
 
 def _features() -> dict[str, PolicyFeature]:
@@ -49,8 +51,11 @@ class RavensEnvConfig(EnvConfig):
             ``orthographic`` (one top-down orthographic render, faster).
         include_cameras: also return raw 640x480 camera colour/depth images.
         camera_noise: Gaussian camera noise (colour sigma 3, depth sigma 3 mm).
-        mode: object split (``train``/``val``/``test``), e.g. assembling-kits test shapes.
+        split: object split (``train``/``val``/``test``, ``--env.split``), e.g. assembling-kits
+            test shapes.
         render_mode: ``rgb_array`` (the fused colour map as video frame).
+        mode: deprecated alias of ``split`` (``--env.mode``, and the field of configs saved
+            before the rename): warns, and sets ``split``.
     """
 
     task: str | None = "block-insertion"
@@ -59,10 +64,11 @@ class RavensEnvConfig(EnvConfig):
     heightmap_source: str = "cameras"
     include_cameras: bool = False
     camera_noise: bool = False
-    mode: str = "test"
+    split: str = "test"
     render_mode: str = "rgb_array"
     features: dict[str, PolicyFeature] = field(default_factory=_features)
     features_map: dict[str, str] = field(default_factory=_features_map)
+    mode: str | None = None  # deprecated alias of split
 
     def __post_init__(self):
         if self.task is None:
@@ -72,6 +78,10 @@ class RavensEnvConfig(EnvConfig):
             raise ValueError(
                 f"env.heightmap_source: expected one of {HEIGHTMAP_SOURCES}, got {self.heightmap_source!r}"
             )
+        self.split = resolve_split(self.split, self.mode, "test", "env")
+        self.mode = None  # saved configs carry split only
+        if self.split not in SPLITS:
+            raise ValueError(f"env.split: expected one of {SPLITS}, got {self.split!r}")
         if self.episode_length is not None and self.episode_length < 1:
             raise ValueError(f"env.episode_length: expected a positive number of steps, got {self.episode_length}")
         register_envs()
@@ -92,7 +102,7 @@ class RavensEnvConfig(EnvConfig):
             "heightmap_source": self.heightmap_source,
             "include_cameras": self.include_cameras,
             "camera_noise": self.camera_noise,
-            "mode": self.mode,
+            "split": self.split,
         }
 
 

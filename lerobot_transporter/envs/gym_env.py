@@ -42,7 +42,7 @@ from ..schema import (
     height_to_obs,
 )
 from .tasks import get_task_class
-from .tasks.base import TASK_BOUNDS
+from .tasks.base import TASK_BOUNDS, resolve_split
 
 HEIGHTMAP_SOURCES = ("cameras", "orthographic")
 #: Frames per second of recorded videos / datasets (one frame per primitive).
@@ -61,8 +61,9 @@ class RavensEnv(gym.Env):
         include_cameras: also return the raw camera colour/depth images (costs three
             640x480 renders per observation with the orthographic source).
         camera_noise: Gaussian noise on camera colour (sigma 3) and depth (sigma 3 mm).
-        mode: object split for tasks that have one (``train``/``val``/``test``).
+        split: object split for tasks that have one (``train``/``val``/``test``).
         hz: simulation rate (Hz).
+        mode: deprecated alias of ``split`` (warns).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": RENDER_FPS}
@@ -74,9 +75,12 @@ class RavensEnv(gym.Env):
         heightmap_source: str = "cameras",
         include_cameras: bool = False,
         camera_noise: bool = False,
-        mode: str = "train",
+        split: str = "train",
         hz: int = 480,
+        *,
+        mode: str | None = None,
     ):
+        split = resolve_split(split, mode, "train", "RavensEnv")
         task_cls = get_task_class(task)
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode: expected 'rgb_array' or None, got {render_mode!r}")
@@ -88,7 +92,7 @@ class RavensEnv(gym.Env):
         self.heightmap_source = heightmap_source
         self.include_cameras = bool(include_cameras)
         self.camera_noise = bool(camera_noise)
-        self.ravens_task = task_cls(mode=mode)
+        self.ravens_task = task_cls(split=split)
         #: Task name and language goal as plain strings (LeRobot reads both).
         self.task = task
         self.task_description = self.ravens_task.description

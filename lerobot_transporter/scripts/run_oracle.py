@@ -18,6 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
+from lerobot_transporter.schema import SPLITS
+from lerobot_transporter.scripts import DeprecatedAlias
+
 
 def build_parser() -> argparse.ArgumentParser:
     from lerobot_transporter.envs import TASKS
@@ -32,7 +35,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--heightmap-source", choices=["cameras", "orthographic"], default="cameras",
         help="how observations are rendered: 3 fused RGB-D cameras (paper) or one orthographic view",
     )
-    ap.add_argument("--mode", choices=["train", "val", "test"], default="train", help="object split")
+    ap.add_argument("--split", choices=SPLITS, default="train", help="object split")
+    ap.add_argument("--mode", dest="split", choices=SPLITS, action=DeprecatedAlias, new_flag="--split",
+                    help=argparse.SUPPRESS)
     ap.add_argument("--save-frames", type=Path, default=None, help="write the colour map of every step as PNG here")
     ap.add_argument("--json", action="store_true", help="print one JSON line per episode instead of text")
     return ap
@@ -53,7 +58,7 @@ def main(argv=None) -> int:
     except ValueError as exc:
         print(f"ravens-oracle: {exc}", file=sys.stderr)
         return 2
-    env = gym.make(gym_id(args.task), heightmap_source=args.heightmap_source, mode=args.mode)
+    env = gym.make(gym_id(args.task), heightmap_source=args.heightmap_source, split=args.split)
     totals = []
     bar = tqdm(range(args.episodes), desc=args.task, unit="ep", disable=args.json)
     for i in bar:

@@ -28,9 +28,12 @@ import signal
 import sys
 from pathlib import Path
 
+from lerobot_transporter.scripts import DeprecatedAlias
+
 
 def build_parser() -> argparse.ArgumentParser:
     from lerobot_transporter.envs import TASKS
+    from lerobot_transporter.schema import SPLITS
 
     ap = argparse.ArgumentParser(prog="ravens-teleop", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -45,7 +48,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--heightmap-source", choices=["cameras", "orthographic"], default="cameras",
                     help="as ravens-record: fuse the 3 RGB-D cameras (default) or one orthographic render (faster)")
     ap.add_argument("--include-cameras", action="store_true", help="as ravens-record: also store the raw camera images")
-    ap.add_argument("--mode", choices=["train", "val", "test"], default="train", help="env object split (stored as the episode's split)")
+    ap.add_argument("--split", choices=SPLITS, default="train", help="env object split (stored as the episode's split)")
+    ap.add_argument("--mode", dest="split", choices=SPLITS, action=DeprecatedAlias, new_flag="--split",
+                    help=argparse.SUPPRESS)
     ap.add_argument("--overwrite", action="store_true", help="replace an existing dataset recorded with other settings")
     ap.add_argument("--oracle-hints", action="store_true",
                     help="serve GET /api/oracle (the scripted oracle's next action; for tests and demos)")
@@ -69,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
         session = TeleopSession(
             args.task, args.root, repo_id, args.operator,
             heightmap_source=args.heightmap_source, include_cameras=args.include_cameras,
-            mode=args.mode, overwrite=args.overwrite,
+            split=args.split, overwrite=args.overwrite,
             command="ravens-teleop " + " ".join(shlex.quote(a) for a in argv),
         )
     except RecordingRefused as exc:

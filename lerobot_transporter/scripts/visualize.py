@@ -26,6 +26,9 @@ import sys
 import time
 from pathlib import Path
 
+from lerobot_transporter.schema import SPLITS
+from lerobot_transporter.scripts import DeprecatedAlias
+
 log = logging.getLogger("ravens-viz")
 
 
@@ -43,8 +46,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--heightmap-source", choices=["cameras", "orthographic"], default="cameras",
                     help="live: fused RGB-D cameras (the paper's) or one orthographic render (fast)")
     ap.add_argument("--include-cameras", action="store_true", help="live: also log the raw camera images")
-    ap.add_argument("--env-mode", choices=["train", "val", "test"], default="test",
+    ap.add_argument("--split", choices=SPLITS, default="test",
                     help="live: env object split (as lerobot-eval's default env config: test)")
+    ap.add_argument("--env-mode", dest="split", choices=SPLITS, action=DeprecatedAlias, new_flag="--split",
+                    help=argparse.SUPPRESS)
     ap.add_argument("--dataset-root", type=Path, default=None, help="replay: local LeRobot dataset directory")
     ap.add_argument("--repo-id", default=None,
                     help="replay: dataset repo id (with --dataset-root: its name; alone: a Hub dataset)")
@@ -71,7 +76,7 @@ def run_live(args, logger, policy) -> dict:
 
     task = args.task or "block-insertion"
     env = gym.make(gym_id(task), heightmap_source=args.heightmap_source, include_cameras=args.include_cameras,
-                   mode=args.env_mode)
+                   split=args.split)
     env = RerunLoggingWrapper(env, logger=logger)
     results = []
     try:

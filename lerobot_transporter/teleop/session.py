@@ -76,7 +76,6 @@ MIN_PICK_HEIGHT_MM = 2.0
 ROTATION_STEP_DEG = 10.0
 #: Side of the crop drawn around the pick (the Transporter's crop), heightmap pixels.
 CROP_PX = 64
-MODES = ("train", "val", "test")
 
 _token_counter = itertools.count()
 
@@ -105,14 +104,15 @@ class StepRecord:
     pixels: dict  # what the operator clicked: pick/place (row, col) and yaw in degrees
 
 
-def teleop_identity(task: str, description: str, heightmap_source: str, include_cameras: bool, mode: str) -> dict:
-    """The manifest identity of a dataset created by the teleop recorder."""
+def teleop_identity(task: str, description: str, heightmap_source: str, include_cameras: bool, split: str) -> dict:
+    """The manifest identity of a dataset created by the teleop recorder (the split under the
+    stored key ``seed_split``, as the oracle recorder's)."""
     return {
         "task": task,
         "task_description": description,
         "heightmap_source": heightmap_source,
         "include_cameras": bool(include_cameras),
-        "seed_split": mode,
+        "seed_split": split,
         "first_seed": TELEOP_FIRST_SEED,
         "seed_step": 1,
         "source": "teleop",
@@ -152,8 +152,9 @@ class TeleopSession:
         operator: operator id stored in every episode (``ravens/operator``).
         heightmap_source, include_cameras: as for ``ravens-record`` (must match an existing
             dataset).
-        mode: env object split (``train``/``val``/``test``); stored as the episode's split.
+        split: env object split (``train``/``val``/``test``); stored as the episode's split.
         overwrite: replace an existing dataset recorded with other settings.
+        mode: deprecated alias of ``split`` (warns).
     """
 
     def __init__(
@@ -165,9 +166,10 @@ class TeleopSession:
         *,
         heightmap_source: str = "cameras",
         include_cameras: bool = False,
-        mode: str = "train",
+        split: str = "train",
         overwrite: bool = False,
         command: str | None = None,
+        mode: str | None = None,
     ):
         import gymnasium as gym
 
@@ -175,11 +177,13 @@ class TeleopSession:
         from ..datasets.recorder import task_info
         from ..datasets.writer import DemoWriter, RecordingRefused
         from ..envs import TASKS, gym_id
+        from ..envs.tasks.base import resolve_split
 
+        split = resolve_split(split, mode, "train", "TeleopSession")
         if task not in TASKS:
             raise RecordingRefused(f"unknown task {task!r}; one of: {', '.join(TASKS)}")
-        if mode not in MODES:
-            raise RecordingRefused(f"mode must be one of {MODES}, got {mode!r}")
+        if split not in schema.SPLITS:
+            raise RecordingRefused(f"split must be one of {schema.SPLITS}, got {split!r}")
         if not str(operator).strip():
             raise RecordingRefused("an operator id is required (--operator)")
         description, max_objects = task_info(task)
@@ -187,17 +191,17 @@ class TeleopSession:
         self.description = description
         self.max_objects = max_objects
         self.operator = str(operator).strip()
-        self.mode = mode
+        self.split = split
         self.include_cameras = bool(include_cameras)
         self.heightmap_source = heightmap_source
         self.features = build_features(max_objects, include_cameras)
         root = Path(root).expanduser().absolute()
-        wanted = teleop_identity(task, description, heightmap_source, include_cameras, mode)
+        wanted = teleop_identity(task, description, heightmap_source, include_cameras, split)
         identity = wanted if overwrite else resolve_identity(root, wanted)
         self.writer = DemoWriter.open(root, repo_id, self.features, identity, overwrite=overwrite, command=command)
         self.root = self.writer.root
         self.env = gym.make(
-            gym_id(task), heightmap_source=heightmap_source, include_cameras=include_cameras, mode=mode
+            gym_id(task), heightmap_source=heightmap_source, include_cameras=include_cameras, split=split
         )
         self.primitive = self.env.unwrapped.ravens_task.primitive
         self.max_steps = int(self.env.spec.max_episode_steps)
@@ -480,7 +484,7 @@ class TeleopSession:
             self.include_cameras,
         )
         total = float(self.info["total_reward"])
-        meta = EpisodeMeta(seed=self.seed, split=self.mode, total_reward=total, success=bool(total > 0.99),
+        meta = EpisodeMeta(seed=self.seed, split=self.split, total_reward=total, success=bool(total > 0.99),
                            source="teleop", operator=self.operator)
         t0 = time.perf_counter()
         self.writer.add_episode(frames, meta)

@@ -3,8 +3,8 @@
 Scene (Ravens' ``ravens/tasks/assembling_kits.py``): a fixed brown kit board 0.28 x 0.20 x 0.005 m at a random pose, with
 five shallow dark holes at (-0.09, 0.045), (0, 0.045), (0.09, 0.045), (-0.045, -0.045),
 (0.045, -0.045) m in the board frame, each at a random yaw. Five shapes are drawn **with
-replacement** from the training shapes (ids 0-13, ``mode`` ``train`` or ``val``) or the
-held-out test shapes (ids 14-19, ``mode`` ``test``); hole k has the outline of shape k,
+replacement** from the training shapes (ids 0-13, ``split`` ``train`` or ``val``) or the
+held-out test shapes (ids 14-19, ``split`` ``test``); hole k has the outline of shape k,
 and object k (colour purple, blue, green, yellow, red by slot) is that shape, about 6 cm
 across and 2 cm tall, sampled with footprint 0.08 x 0.08 x 0.02 m at a random free pose.
 
@@ -76,8 +76,8 @@ class AssemblingKits(Task):
     max_objects = 11
 
     def shape_ids(self) -> tuple[int, ...]:
-        """The shape ids this task's ``mode`` draws from."""
-        return TEST_IDS if self.mode == "test" else TRAIN_IDS
+        """The shape ids this task's ``split`` draws from."""
+        return TEST_IDS if self.split == "test" else TRAIN_IDS
 
     def make_goal(self, objects: list[int], shapes: list[int], hole_poses: list) -> Goal:
         shapes = np.asarray(shapes)

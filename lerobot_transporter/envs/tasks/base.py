@@ -21,12 +21,30 @@ Units: metres, radians; poses are (position, quaternion xyzw) in the world frame
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ... import geometry as g
-from ...schema import PIXEL_SIZE, Pose, encode_action
+from ...schema import PIXEL_SIZE, SPLITS, Pose, encode_action
+
+
+def resolve_split(split: str, mode: str | None, default: str, where: str, alias: str = "mode") -> str:
+    """The object split given ``split`` and ``mode``, its deprecated alias (warns).
+
+    ``mode`` wins when ``split`` is at its ``default``; both given and different is an error.
+    ``where`` names the argument's owner in the messages (``RavensEnv``, ``env`` ...), ``alias``
+    the old name.
+    """
+    if mode is None:
+        return split
+    warnings.warn(f"{where}: `{alias}` (the object split) is deprecated, use `split` instead", FutureWarning,
+                  stacklevel=3)
+    if split != default and split != mode:
+        raise ValueError(f"{where}: got split={split!r} and its deprecated alias {alias}={mode!r}; pass only split")
+    return mode
+
 
 #: Task/oracle bounds (z up to 0.30 m, the agent's heightmap uses 0.28 m).
 TASK_BOUNDS = np.array([[0.25, 0.75], [-0.5, 0.5], [0.0, 0.30]])
@@ -112,13 +130,21 @@ class Task:
     #: Largest number of task bodies in any episode (ground-truth state padding).
     max_objects: int = 8
 
-    def __init__(self, mode: str = "train"):
-        if mode not in ("train", "val", "test"):
-            raise ValueError(f"mode: expected 'train', 'val' or 'test', got {mode!r}")
-        self.mode = mode
+    def __init__(self, split: str = "train", *, mode: str | None = None):
+        split = resolve_split(split, mode, "train", type(self).__name__)
+        if split not in SPLITS:
+            raise ValueError(f"split: expected 'train', 'val' or 'test', got {split!r}")
+        #: The object split (``schema.SPLITS``).
+        self.split = split
         self.goals: list[Goal] = []
         self.progress = 0.0
         self._rewards = 0.0
+
+    @property
+    def mode(self) -> str:
+        """Deprecated alias of ``split``."""
+        warnings.warn("Task.mode (the object split) is deprecated, use Task.split", FutureWarning, stacklevel=2)
+        return self.split
 
     # ---------------------------------------------------------------- scene
     def reset(self, env) -> None:
