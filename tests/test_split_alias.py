@@ -1,5 +1,5 @@
 """"split" names the object split everywhere; the old names (``mode``, ``--env.mode``,
-``--env-mode``) keep working as deprecated aliases that warn."""
+``--env-mode``, ``--seed-split``, ``seed_split``) keep working as deprecated aliases that warn."""
 
 import json
 import os
@@ -79,6 +79,7 @@ def test_lerobot_config_split_and_its_deprecated_mode(tmp_path):
     ("run_oracle", "--mode", []),
     ("teleop", "--mode", ["--task", "block-insertion", "--root", "x", "--operator", "a"]),
     ("visualize", "--env-mode", []),
+    ("record", "--seed-split", []),
 ])
 def test_cli_split_flag_and_its_deprecated_alias(module, old, extra):
     import importlib
@@ -88,3 +89,33 @@ def test_cli_split_flag_and_its_deprecated_alias(module, old, extra):
     with pytest.warns(FutureWarning, match=f"{old} is deprecated, use --split"):
         assert build_parser().parse_args([*extra, old, "val"]).split == "val"
     assert old not in build_parser().format_help()
+
+
+def test_record_config_split_and_the_deprecated_seed_split(tmp_path):
+    from lerobot_transporter.datasets.recorder import RecordConfig, record
+    from lerobot_transporter.datasets.writer import RecordingRefused
+
+    cfg = RecordConfig("block-insertion", 1, tmp_path / "a", "local/a", split="val")
+    assert cfg.identity("d")["seed_split"] == "val" and cfg.identity("d")["first_seed"] == 2_000_001
+    assert cfg.env_config()["split"] == "val"
+    with pytest.warns(FutureWarning, match="seed_split"), pytest.raises(RecordingRefused, match=r"split \(--split\)"):
+        record("block-insertion", 1, tmp_path / "b", "local/b", seed_split="bogus")
+
+
+@pytest.mark.parametrize("field, value, match", [
+    ("episodes", 0, r"episodes \(--episodes\) must be >= 1"),
+    ("workers", 0, r"workers \(--workers\) must be >= 1"),
+    ("split", "dev", r"split \(--split\) must be one of"),
+    ("heightmap_source", "lidar", r"heightmap_source \(--heightmap-source\)"),
+    ("shard", (2, 2), r"shard \(--shard\) must be i/n"),
+    ("task", "no-such-task", r"task \(--task\).*block-insertion"),
+])
+def test_record_config_names_the_bad_field(tmp_path, field, value, match):
+    from lerobot_transporter.datasets.recorder import RecordConfig
+    from lerobot_transporter.datasets.writer import RecordingRefused
+
+    args = dict(task="block-insertion", episodes=1, root=tmp_path / "a", repo_id="local/a")
+    args[field] = value
+    with pytest.raises(RecordingRefused, match=match):
+        RecordConfig(**args)
+    assert not (tmp_path / "a").exists()

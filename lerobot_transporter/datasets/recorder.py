@@ -5,9 +5,9 @@ Seeds (documented, disjoint, and away from ``lerobot-eval``'s default ``1000, 10
 =========  ==========================  ====================  ==================
 split      seed of episode index i     range                 env object split
 =========  ==========================  ====================  ==================
-train      1_000_000 + 2 i (even)      [1_000_000, 1_800_000)   ``mode="train"``
-val        2_000_001 + 2 i (odd)       [2_000_001, 2_800_001)   ``mode="val"``
-test       3_000_001 + 2 i (odd)       [3_000_001, 3_800_001)   ``mode="test"``
+train      1_000_000 + 2 i (even)      [1_000_000, 1_800_000)   ``split="train"``
+val        2_000_001 + 2 i (odd)       [2_000_001, 2_800_001)   ``split="val"``
+test       3_000_001 + 2 i (odd)       [3_000_001, 3_800_001)   ``split="test"``
 =========  ==========================  ====================  ==================
 
 (Parity follows Ravens: train even, val/test odd.) ``first_seed`` overrides the start (step
@@ -112,7 +112,7 @@ def _make_env(cfg: dict):
         gym_id(cfg["task"]),
         heightmap_source=cfg["heightmap_source"],
         include_cameras=cfg["include_cameras"],
-        mode=cfg["mode"],
+        split=cfg["split"],
     )
 
 
@@ -167,224 +167,314 @@ def task_info(task: str) -> tuple[str, int]:
     from lerobot_transporter.envs import get_task_class
 
     cls = get_task_class(task)
-    obj = cls(mode="train")
+    obj = cls(split="train")
     return obj.description, int(cls.max_objects)
 
 
-def record(
-    task: str,
-    episodes: int,
-    root: str | Path,
-    repo_id: str,
-    *,
-    workers: int = 1,
-    shard: tuple[int, int] = (0, 1),
-    seed_split: str = "train",
-    first_seed: int | None = None,
-    keep_failures: bool = False,
-    include_cameras: bool = False,
-    heightmap_source: str = "cameras",
-    overwrite: bool = False,
-    commit_every: int = 0,
-    command: str | None = None,
-    progress: bool = True,
-    on_commit: Callable[[DemoWriter], None] | None = None,
-    max_failures: int | None = None,
-    pipeline: bool | None = None,
-) -> RecordResult:
-    """Record (or continue recording) ``episodes`` kept oracle episodes into ``root``.
-
-    ``commit_every``: 0 = automatic (commits take at most ``COMMIT_OVERHEAD`` of the time, at
-    least every ``MAX_COMMIT_INTERVAL_S``; the first episode is committed at once); k >= 1 =
-    commit after every k kept episodes. A kill -9 loses only uncommitted episodes, which the
-    next run records again.
-
-    ``pipeline``: simulate in worker processes even when ``workers=1`` (writing overlaps the
-    simulation); None = when the machine has more than one CPU. The dataset is the same either
-    way.
+@dataclass
+class RecordConfig:
+    """One ``ravens-record`` run: what to record, from which seeds, which frames, how to
+    simulate and how to write. Each field is the flag of the same name (``--split``,
+    ``--commit-every`` ...). ``__post_init__`` refuses bad values with a ``RecordingRefused``
+    naming the field; ``Recorder(cfg).run()`` records.
     """
-    if episodes < 1:
-        raise RecordingRefused(f"--episodes must be >= 1, got {episodes}")
-    if workers < 1:
-        raise RecordingRefused(f"--workers must be >= 1, got {workers}")
-    if seed_split not in SPLIT_FIRST_SEED:
-        raise RecordingRefused(f"--seed-split must be one of {sorted(SPLIT_FIRST_SEED)}, got {seed_split!r}")
-    if heightmap_source not in HEIGHTMAP_SOURCES:
-        raise RecordingRefused(f"--heightmap-source must be one of {HEIGHTMAP_SOURCES}, got {heightmap_source!r}")
-    i_shard, n_shards = shard
-    if not (n_shards >= 1 and 0 <= i_shard < n_shards):
-        raise RecordingRefused(f"--shard must be i/n with 0 <= i < n, got {i_shard}/{n_shards}")
-    try:
-        description, max_objects = task_info(task)
-    except ValueError as exc:
-        raise RecordingRefused(str(exc)) from exc
 
-    target, first_index, end_index = shard_plan(episodes, shard)
-    features = build_features(max_objects, include_cameras)
-    identity = {
-        "task": task,
-        "task_description": description,
-        "heightmap_source": heightmap_source,
-        "include_cameras": bool(include_cameras),
-        "seed_split": seed_split,
-        "first_seed": seed_for(seed_split, 0, first_seed),
-        "seed_step": SEED_STEP,
-        "shard": f"{i_shard}/{n_shards}",
-        "keep_failures": bool(keep_failures),
-        "source": "oracle",
-    }
-    # Appends to any dataset of the same task and frame settings (e.g. one the teleop recorder
-    # created); this recorder's own settings (seeds, shard) must match when it resumes.
-    writer = DemoWriter.open(root, repo_id, features, identity, overwrite=overwrite, command=command,
-                             compat_keys=COMPAT_KEYS)
-    t_start = time.perf_counter()
-    next_index = int(writer.progress.get("next_seed_index", first_index))
-    result = RecordResult(Path(writer.root), writer.num_episodes, 0, 0, 0, 0.0, 0.0, 0.0, writer.repaired)
-    if target == 0:
-        return result
-    # Only the oracle's own episodes count towards --episodes (teleop ones may share the root).
-    remaining = target - writer.num_episodes_from("oracle")
-    if remaining <= 0:
-        logger.info("%s already holds %d oracle episodes (>= %d): nothing to do", writer.root, target - remaining, target)
+    # -- what: the task and the dataset ---------------------------------------------------
+    #: Task name (``lerobot_transporter.envs.TASKS``).
+    task: str
+    #: Kept episodes the dataset should hold (from the oracle; with ``shard``, over all shards).
+    episodes: int
+    #: Local dataset directory (created; a second run resumes it).
+    root: str | Path
+    #: Dataset repo id (``<user>/<name>``).
+    repo_id: str
+
+    # -- seeds ----------------------------------------------------------------------------
+    #: Object split and seed range (``SPLIT_FIRST_SEED``): train, val or test.
+    split: str = "train"
+    #: Overrides the split's first seed (the step stays ``SEED_STEP``).
+    first_seed: int | None = None
+    #: (i, n): record shard i of n of the split's seed indices (``shard_plan``).
+    shard: tuple[int, int] = (0, 1)
+    #: Also keep episodes the oracle did not complete (total reward <= 0.99).
+    keep_failures: bool = False
+    #: Give up after this many failed seeds in a row; None = 20 x episodes + 50.
+    max_failures: int | None = None
+
+    # -- frames ---------------------------------------------------------------------------
+    #: Also store the three raw RGB-D camera images.
+    include_cameras: bool = False
+    #: ``cameras`` (the three RGB-D cameras fused, as the paper) or ``orthographic``.
+    heightmap_source: str = "cameras"
+
+    # -- simulation -----------------------------------------------------------------------
+    #: Simulator processes; the dataset does not depend on it.
+    workers: int = 1
+    #: Simulate in worker processes even with ``workers=1`` (writing overlaps the simulation);
+    #: None = when the machine has more than one CPU. The dataset is the same either way.
+    pipeline: bool | None = None
+
+    # -- writing --------------------------------------------------------------------------
+    #: Replace an existing dataset at ``root`` recorded with other settings.
+    overwrite: bool = False
+    #: 0 = automatic (commits take at most ``COMMIT_OVERHEAD`` of the time, at least every
+    #: ``MAX_COMMIT_INTERVAL_S``; the first episode at once); k >= 1 = after every k kept
+    #: episodes. A kill -9 loses only uncommitted episodes, which the next run records again.
+    commit_every: int = 0
+    #: The command line stored in the dataset's manifest.
+    command: str | None = None
+    #: Called with the writer after every commit.
+    on_commit: Callable[[DemoWriter], None] | None = None
+    #: Show a progress bar.
+    progress: bool = True
+
+    def __post_init__(self):
+        if self.episodes < 1:
+            raise RecordingRefused(f"episodes (--episodes) must be >= 1, got {self.episodes}")
+        if self.workers < 1:
+            raise RecordingRefused(f"workers (--workers) must be >= 1, got {self.workers}")
+        if self.split not in SPLIT_FIRST_SEED:
+            raise RecordingRefused(f"split (--split) must be one of {sorted(SPLIT_FIRST_SEED)}, got {self.split!r}")
+        if self.heightmap_source not in HEIGHTMAP_SOURCES:
+            raise RecordingRefused(
+                f"heightmap_source (--heightmap-source) must be one of {HEIGHTMAP_SOURCES}, got {self.heightmap_source!r}"
+            )
+        i_shard, n_shards = self.shard
+        if not (n_shards >= 1 and 0 <= i_shard < n_shards):
+            raise RecordingRefused(f"shard (--shard) must be i/n with 0 <= i < n, got {i_shard}/{n_shards}")
+        from lerobot_transporter.envs import get_task_class
+
+        try:
+            get_task_class(self.task)
+        except ValueError as exc:
+            raise RecordingRefused(f"task (--task): {exc}") from exc
+
+    def identity(self, description: str) -> dict:
+        """The dataset manifest's identity of this recording (``DemoWriter.open``); a resumed
+        dataset must agree on it. The split is stored under ``seed_split``."""
+        return {
+            "task": self.task,
+            "task_description": description,
+            "heightmap_source": self.heightmap_source,
+            "include_cameras": bool(self.include_cameras),
+            "seed_split": self.split,
+            "first_seed": seed_for(self.split, 0, self.first_seed),
+            "seed_step": SEED_STEP,
+            "shard": f"{self.shard[0]}/{self.shard[1]}",
+            "keep_failures": bool(self.keep_failures),
+            "source": "oracle",
+        }
+
+    def env_config(self) -> dict:
+        """What a worker needs to build its env (``_make_env``); plain and picklable."""
+        return {
+            "task": self.task,
+            "heightmap_source": self.heightmap_source,
+            "include_cameras": bool(self.include_cameras),
+            "split": self.split,
+        }
+
+
+class Recorder:
+    """The recording pipeline of one ``RecordConfig``: ``run()`` opens (or resumes) the dataset,
+    hands seeds in order to the simulation (worker processes, or this process), writes the kept
+    episodes in seed order and commits as it goes (see the module docstring).
+
+    Between ``run``'s steps the state lives here: the writer, the window of seeds handed out,
+    the commit bookkeeping and the ``RecordResult`` being filled in.
+    """
+
+    def __init__(self, cfg: RecordConfig):
+        self.cfg = cfg
+
+    # ---------------------------------------------------------------- the run
+    def run(self) -> RecordResult:
+        """Record until the dataset holds ``cfg.episodes`` oracle episodes (this shard's share);
+        Ctrl-C commits the finished episodes and returns with ``interrupted``."""
+        cfg = self.cfg
+        description, max_objects = task_info(cfg.task)
+        self.target, first_index, self.end_index = shard_plan(cfg.episodes, cfg.shard)
+        features = build_features(max_objects, cfg.include_cameras)
+        # Appends to any dataset of the same task and frame settings (e.g. one the teleop recorder
+        # created); this recorder's own settings (seeds, shard) must match when it resumes.
+        self.writer = DemoWriter.open(cfg.root, cfg.repo_id, features, cfg.identity(description),
+                                      overwrite=cfg.overwrite, command=cfg.command, compat_keys=COMPAT_KEYS)
+        writer = self.writer
+        t_start = time.perf_counter()
+        self.next_index = int(writer.progress.get("next_seed_index", first_index))
+        self.result = result = RecordResult(Path(writer.root), writer.num_episodes, 0, 0, 0, 0.0, 0.0, 0.0,
+                                            writer.repaired)
+        if self.target == 0:
+            return result
+        # Only the oracle's own episodes count towards --episodes (teleop ones may share the root).
+        remaining = self.target - writer.num_episodes_from("oracle")
+        if remaining <= 0:
+            logger.info("%s already holds %d oracle episodes (>= %d): nothing to do", writer.root,
+                        self.target - remaining, self.target)
+            result.elapsed_s = time.perf_counter() - t_start
+            return result
+        self.max_failures = 20 * self.target + 50 if cfg.max_failures is None else cfg.max_failures
+
+        self._open_progress_bar(remaining)
+        self._start_simulation()
+        self.window: deque = deque()
+        self.seed_iter = iter(range(self.next_index, self.end_index))
+        self.last_commit = time.perf_counter()
+        self.committed_once = False
+        self.kept_pending = 0
+        self.failures_in_a_row = 0
+        self.pending_index = self.next_index
+        try:
+            self._refill()
+            while self.window and writer.num_episodes_from("oracle") + writer.num_pending < self.target:
+                idx, handle = self.window.popleft()
+                res = handle.get() if self.pool is not None else simulate_episode(self.env, handle, cfg.include_cameras)
+                self._refill()
+                self._take(idx, res)
+                since = time.perf_counter() - self.last_commit
+                if self._commit_due(since):
+                    self._commit()
+                elif not self.kept_pending and since >= MAX_COMMIT_INTERVAL_S:
+                    self._commit()  # progress only (skipped seeds)
+            self._commit()
+        except KeyboardInterrupt:
+            result.interrupted = True
+            logger.warning("interrupted: committing the %d finished episodes", writer.num_pending)
+            self._commit()
+        finally:
+            self._close()
+        result.episodes = writer.num_episodes
+        result.added = writer.num_episodes_from("oracle") - (self.target - remaining)
         result.elapsed_s = time.perf_counter() - t_start
         return result
-    if max_failures is None:
-        max_failures = 20 * target + 50
 
-    cfg = {
-        "task": task,
-        "heightmap_source": heightmap_source,
-        "include_cameras": bool(include_cameras),
-        "mode": seed_split,
-    }
-    bar = None
-    if progress:
-        from tqdm import tqdm
+    # ---------------------------------------------------------------- simulation
+    def _start_simulation(self) -> None:
+        """A pool of worker processes (``workers > 1`` or pipelined), else an env in this process."""
+        cfg = self.cfg
+        self.pool = None
+        self.env = None
+        pipeline = cfg.pipeline
+        if pipeline is None:
+            pipeline = (os.cpu_count() or 1) > 1
+        if cfg.workers > 1 or pipeline:
+            ctx = mp.get_context("spawn")
+            self.pool = ctx.Pool(cfg.workers, initializer=_init_worker, initargs=(cfg.env_config(),))
+        else:
+            self.env = _make_env(cfg.env_config())
 
-        bar = tqdm(total=target, initial=target - remaining, desc=f"{task} [{seed_split}]", unit="ep", dynamic_ncols=True)
-
-    pool = None
-    env = None
-    if pipeline is None:
-        pipeline = (os.cpu_count() or 1) > 1
-    if workers > 1 or pipeline:
-        ctx = mp.get_context("spawn")
-        pool = ctx.Pool(workers, initializer=_init_worker, initargs=(cfg,))
-    else:
-        env = _make_env(cfg)
-
-    def seeds():
-        idx = next_index
-        while idx < end_index:
-            yield idx
-            idx += 1
-
-    seed_iter = seeds()
-    window: deque = deque()
-
-    def submit() -> bool:
-        idx = next(seed_iter, None)
+    def _submit(self) -> bool:
+        """Hand out the next seed (to the pool, or queue it for this process); False when none is left."""
+        idx = next(self.seed_iter, None)
         if idx is None:
             return False
-        seed = seed_for(seed_split, idx, first_seed)
-        if pool is not None:
-            window.append((idx, pool.apply_async(_worker_run, (seed,))))
+        seed = seed_for(self.cfg.split, idx, self.cfg.first_seed)
+        if self.pool is not None:
+            self.window.append((idx, self.pool.apply_async(_worker_run, (seed,))))
         else:
-            window.append((idx, seed))
+            self.window.append((idx, seed))
         return True
 
-    def lookahead() -> int:
+    def _lookahead(self) -> int:
         """Episodes to keep handed out: enough that the workers do not run dry while the main
         process commits (a commit's length grows with the dataset; the workers then idle)."""
-        if pool is None:
+        if self.pool is None:
             return 1
-        if include_cameras:
+        workers = self.cfg.workers
+        if self.cfg.include_cameras:
             return 2 * workers
         per = LOOKAHEAD_PER_WORKER
+        result, writer = self.result, self.writer
         if result.tried and result.sim_s > 0 and writer.last_commit_s > 0:
             # a worker simulates 1.5 x the last commit's duration in this many episodes
             per = max(per, math.ceil(1.5 * writer.last_commit_s / (result.sim_s / result.tried)) + 1)
         return min(per, MAX_LOOKAHEAD_PER_WORKER) * workers
 
-    def refill() -> None:
-        while len(window) < lookahead() and submit():
+    def _refill(self) -> None:
+        while len(self.window) < self._lookahead() and self._submit():
             pass
 
-    last_commit = time.perf_counter()
-    committed_once = False
-    kept_pending = 0
-    failures_in_a_row = 0
-    pending_index = next_index
+    # ---------------------------------------------------------------- writing
+    def _take(self, idx: int, res: EpisodeResult) -> None:
+        """Account for one simulated seed: write its episode if kept, else count the failure."""
+        result = self.result
+        result.tried += 1
+        result.sim_s += res.sim_s
+        self.pending_index = idx + 1
+        if (res.success or self.cfg.keep_failures) and res.steps >= 1:
+            self.writer.add_episode(
+                res.frames,
+                EpisodeMeta(seed=res.seed, split=self.cfg.split, total_reward=res.total_reward, success=res.success),
+            )
+            self.kept_pending += 1
+            self.failures_in_a_row = 0
+            if self.bar is not None:
+                self.bar.update(1)
+        else:
+            result.failures_skipped += 1
+            self.failures_in_a_row += 1
+            if self.bar is not None:
+                self.bar.set_postfix_str(f"skipped {result.failures_skipped} failed seeds")
+            if self.failures_in_a_row > self.max_failures:
+                raise RuntimeError(
+                    f"{self.cfg.task}: the oracle failed on {self.failures_in_a_row} seeds in a row; giving up"
+                )
 
-    def do_commit() -> None:
-        nonlocal last_commit, committed_once, kept_pending
+    def _commit_due(self, since: float) -> bool:
+        """Whether the kept episodes are to be committed now, ``since`` seconds after the last commit."""
+        if self.cfg.commit_every > 0:
+            return self.kept_pending >= self.cfg.commit_every
+        writer = self.writer
+        return self.kept_pending > 0 and (
+            not self.committed_once
+            or since * COMMIT_OVERHEAD >= writer.last_commit_s
+            or since >= MAX_COMMIT_INTERVAL_S
+            or writer.pending_bytes >= MAX_PENDING_BYTES
+        )
+
+    def _commit(self) -> None:
+        """Commit the written episodes with the seed index to resume from."""
         t0 = time.perf_counter()
-        writer.commit(progress={**writer.progress, "next_seed_index": pending_index})
-        result.commit_s += time.perf_counter() - t0
-        last_commit = time.perf_counter()
-        committed_once = True
-        kept_pending = 0
-        if on_commit is not None:
-            on_commit(writer)
+        self.writer.commit(progress={**self.writer.progress, "next_seed_index": self.pending_index})
+        self.result.commit_s += time.perf_counter() - t0
+        self.last_commit = time.perf_counter()
+        self.committed_once = True
+        self.kept_pending = 0
+        if self.cfg.on_commit is not None:
+            self.cfg.on_commit(self.writer)
 
-    try:
-        refill()
-        while window and writer.num_episodes_from("oracle") + writer.num_pending < target:
-            idx, handle = window.popleft()
-            res = handle.get() if pool is not None else simulate_episode(env, handle, include_cameras)
-            refill()
-            result.tried += 1
-            result.sim_s += res.sim_s
-            pending_index = idx + 1
-            if (res.success or keep_failures) and res.steps >= 1:
-                writer.add_episode(
-                    res.frames,
-                    EpisodeMeta(seed=res.seed, split=seed_split, total_reward=res.total_reward, success=res.success),
-                )
-                kept_pending += 1
-                failures_in_a_row = 0
-                if bar is not None:
-                    bar.update(1)
-            else:
-                result.failures_skipped += 1
-                failures_in_a_row += 1
-                if bar is not None:
-                    bar.set_postfix_str(f"skipped {result.failures_skipped} failed seeds")
-                if failures_in_a_row > max_failures:
-                    raise RuntimeError(
-                        f"{task}: the oracle failed on {failures_in_a_row} seeds in a row; giving up"
-                    )
-            since = time.perf_counter() - last_commit
-            if commit_every > 0:
-                due = kept_pending >= commit_every
-            else:
-                due = kept_pending > 0 and (
-                    not committed_once
-                    or since * COMMIT_OVERHEAD >= writer.last_commit_s
-                    or since >= MAX_COMMIT_INTERVAL_S
-                    or writer.pending_bytes >= MAX_PENDING_BYTES
-                )
-            if due:
-                do_commit()
-            elif not kept_pending and since >= MAX_COMMIT_INTERVAL_S:
-                do_commit()  # progress only (skipped seeds)
-        do_commit()
-    except KeyboardInterrupt:
-        result.interrupted = True
-        logger.warning("interrupted: committing the %d finished episodes", writer.num_pending)
-        do_commit()
-    finally:
-        if pool is not None:
-            pool.terminate()
-            pool.join()
-        if env is not None:
-            env.close()
-        if bar is not None:
-            bar.close()
-    result.episodes = writer.num_episodes
-    result.added = writer.num_episodes_from("oracle") - (target - remaining)
-    result.elapsed_s = time.perf_counter() - t_start
-    return result
+    # ---------------------------------------------------------------- progress and shutdown
+    def _open_progress_bar(self, remaining: int) -> None:
+        self.bar = None
+        if self.cfg.progress:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=self.target, initial=self.target - remaining,
+                            desc=f"{self.cfg.task} [{self.cfg.split}]", unit="ep", dynamic_ncols=True)
+
+    def _close(self) -> None:
+        if self.pool is not None:
+            self.pool.terminate()
+            self.pool.join()
+        if self.env is not None:
+            self.env.close()
+        if self.bar is not None:
+            self.bar.close()
+
+
+def record(task: str, episodes: int, root: str | Path, repo_id: str, **fields) -> RecordResult:
+    """Record (or continue recording) ``episodes`` kept oracle episodes into ``root``:
+    ``Recorder(RecordConfig(task, episodes, root, repo_id, **fields)).run()``; ``fields`` are
+    ``RecordConfig``'s (``split``, ``workers``, ``shard``, ``commit_every``, ``pipeline`` ...).
+
+    ``seed_split`` is the deprecated name of ``split`` (warns).
+    """
+    if "seed_split" in fields:
+        from lerobot_transporter.envs.tasks.base import resolve_split
+
+        fields["split"] = resolve_split(fields.get("split", "train"), fields.pop("seed_split"), "train", "record",
+                                        alias="seed_split")
+    return Recorder(RecordConfig(task, episodes, root, repo_id, **fields)).run()
 
 
 # ------------------------------------------------------------------------------ merge
@@ -467,6 +557,8 @@ __all__ = [
     "shard_plan",
     "simulate_episode",
     "record",
+    "RecordConfig",
+    "Recorder",
     "merge_shards",
     "RecordResult",
     "task_info",

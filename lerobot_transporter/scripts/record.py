@@ -26,6 +26,8 @@ import shlex
 import sys
 from pathlib import Path
 
+from lerobot_transporter.scripts import DeprecatedAlias
+
 
 def _shard(text: str) -> tuple[int, int]:
     try:
@@ -39,6 +41,7 @@ def _shard(text: str) -> tuple[int, int]:
 
 def build_parser() -> argparse.ArgumentParser:
     from lerobot_transporter.envs import TASKS
+    from lerobot_transporter.schema import SPLITS
 
     ap = argparse.ArgumentParser(
         prog="ravens-record", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -55,8 +58,10 @@ def build_parser() -> argparse.ArgumentParser:
                          "machine with more than one CPU, writing overlaps the simulation of the next episodes)")
     ap.add_argument("--shard", type=_shard, default=(0, 1),
                     help="record shard i of n (i/n) of the seed range, for several machines; merge with --merge")
-    ap.add_argument("--seed-split", choices=["train", "val", "test"], default="train",
+    ap.add_argument("--split", choices=SPLITS, default="train",
                     help="seed range and env object split: train 1000000+2i, val 2000001+2i, test 3000001+2i")
+    ap.add_argument("--seed-split", dest="split", choices=SPLITS, action=DeprecatedAlias, new_flag="--split",
+                    help=argparse.SUPPRESS)
     ap.add_argument("--first-seed", type=int, default=None,
                     help="override the split's first seed (step stays 2), e.g. to record chosen seeds on purpose")
     ap.add_argument("--keep-failures", action="store_true",
@@ -119,7 +124,7 @@ def main(argv=None) -> int:
             repo_id = args.repo_id or f"local/ravens_{args.task.replace('-', '_')}"
             res = record(
                 args.task, args.episodes, args.root, repo_id,
-                workers=args.workers, shard=args.shard, seed_split=args.seed_split,
+                workers=args.workers, shard=args.shard, split=args.split,
                 first_seed=args.first_seed, keep_failures=args.keep_failures,
                 include_cameras=args.include_cameras, heightmap_source=args.heightmap_source,
                 overwrite=args.overwrite, commit_every=args.commit_every, command=command,
