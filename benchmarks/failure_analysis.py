@@ -99,7 +99,7 @@ def run_episodes(args) -> list[dict]:
     from lerobot_transporter.viz.wrapper import load_policy, split_observation
 
     policy = load_policy(str(args.checkpoint), device=args.device)
-    env = gym.make(gym_id(args.task), heightmap_source=args.heightmap_source, mode="test")
+    env = gym.make(gym_id(args.task), heightmap_source=args.heightmap_source, split="test")
     push = env.unwrapped.ravens_task.primitive == "push"
     episodes = []
     try:

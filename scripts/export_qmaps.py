@@ -116,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     policy_rec = policy_record(policy, args.policy_path, label)
     written = []
     for task in args.tasks:
-        env = gym.make(gym_id(task), heightmap_source=args.heightmap_source, mode="test")
+        env = gym.make(gym_id(task), heightmap_source=args.heightmap_source, split="test")
         try:
             obs, _ = env.reset(seed=args.seed)
             rows, numbers = [], []

@@ -55,7 +55,7 @@ def card_description(root: str | Path) -> str:
         "",
         f"- task: `{task}` (gymnasium id `ravens/{task}-v1`, LeRobot `--env.type=ravens --env.task={task}`)",
         f"- episodes: {info['total_episodes']}, frames: {info['total_frames']}, fps: {info['fps']}",
-        f"- seed split: `{ident.get('seed_split')}` (env object split `mode={ident.get('seed_split')}`), "
+        f"- seed split: `{ident.get('seed_split')}` (env object split `split={ident.get('seed_split')}`), "
         f"seeds {ident.get('first_seed')} + 2 i; recorded seeds {min(seeds) if seeds else '-'} .. {max(seeds) if seeds else '-'}",
         f"- heightmap source: `{ident.get('heightmap_source')}`, raw cameras: {ident.get('include_cameras')}",
         "- per-episode metadata: columns `ravens/seed`, `ravens/split`, `ravens/total_reward`, "

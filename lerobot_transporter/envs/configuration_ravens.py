@@ -14,9 +14,11 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 
 from .. import schema
+from ..schema import SPLITS
 from . import GYM_NAMESPACE, TASK_SHORT_NAMES, TASKS, get_task_class, gym_id, register_envs
 from .gym_env import HEIGHTMAP_SOURCES, RENDER_FPS
 from .video import VIDEO_FPS, check_render_args, install_lerobot_eval_hooks
+from .tasks.base import resolve_split
 
 
 def _features() -> dict[str, PolicyFeature]:
@@ -53,7 +55,8 @@ class RavensEnvConfig(EnvConfig):
             ``observation.environment_state`` (``schema`` "Environment state"; the input of the
             GT-State baselines, docs/baselines.md).
         camera_noise: Gaussian camera noise (colour sigma 3, depth sigma 3 mm).
-        mode: object split (``train``/``val``/``test``), e.g. assembling-kits test shapes.
+        split: object split (``train``/``val``/``test``, ``--env.split``), e.g. assembling-kits
+            test shapes.
         render_mode: ``rgb_array`` (the fused colour map as video frame).
         render_view: what the eval videos show: ``topdown`` (the colour map, one frame per
             primitive, at ``fps``) or a Ravens camera, ``front`` / ``left`` / ``right``
@@ -61,6 +64,8 @@ class RavensEnvConfig(EnvConfig):
             ``render_fps``; costs camera renders only in the episodes LeRobot renders).
         render_fps: capture rate of a camera ``render_view``, frames per simulated second
             (24: one frame every 20 simulation steps; must divide 480).
+        mode: deprecated alias of ``split`` (``--env.mode``, and the field of configs saved
+            before the rename): warns, and sets ``split``.
     """
 
     task: str | None = "block-insertion"
@@ -70,12 +75,13 @@ class RavensEnvConfig(EnvConfig):
     include_cameras: bool = False
     include_state: bool = False
     camera_noise: bool = False
-    mode: str = "test"
+    split: str = "test"
     render_mode: str = "rgb_array"
     render_view: str = "topdown"
     render_fps: int = VIDEO_FPS
     features: dict[str, PolicyFeature] = field(default_factory=_features)
     features_map: dict[str, str] = field(default_factory=_features_map)
+    mode: str | None = None  # deprecated alias of split
 
     def __post_init__(self):
         if self.task is None:
@@ -86,6 +92,10 @@ class RavensEnvConfig(EnvConfig):
                 f"env.heightmap_source: expected one of {HEIGHTMAP_SOURCES}, got {self.heightmap_source!r}"
             )
         check_render_args(self.render_view, self.render_fps)
+        self.split = resolve_split(self.split, self.mode, "test", "env")
+        self.mode = None  # saved configs carry split only
+        if self.split not in SPLITS:
+            raise ValueError(f"env.split: expected one of {SPLITS}, got {self.split!r}")
         if self.episode_length is not None and self.episode_length < 1:
             raise ValueError(f"env.episode_length: expected a positive number of steps, got {self.episode_length}")
         if self.include_state:
@@ -123,7 +133,7 @@ class RavensEnvConfig(EnvConfig):
             "include_cameras": self.include_cameras,
             "include_state": self.include_state,
             "camera_noise": self.camera_noise,
-            "mode": self.mode,
+            "split": self.split,
         }
 
 

@@ -42,7 +42,7 @@ from ..schema import (
     height_to_obs,
 )
 from .tasks import get_task_class
-from .tasks.base import TASK_BOUNDS
+from .tasks.base import TASK_BOUNDS, resolve_split
 from .video import VIDEO_FPS, EpisodeVideo, check_render_args
 
 HEIGHTMAP_SOURCES = ("cameras", "orthographic")
@@ -64,13 +64,14 @@ class RavensEnv(gym.Env):
         include_state: also return ``environment_state``, the ground-truth object state
             (``schema`` "Environment state"; the GT-State baselines' input).
         camera_noise: Gaussian noise on camera colour (sigma 3) and depth (sigma 3 mm).
-        mode: object split for tasks that have one (``train``/``val``/``test``).
+        split: object split for tasks that have one (``train``/``val``/``test``).
         hz: simulation rate (Hz).
         render_view: what ``render()`` shows: ``"topdown"`` (the colour map, one frame per
             step) or a Ravens camera (``"front"``, ``"left"``, ``"right"``, 640x480), recorded
             during each primitive at ``render_fps`` frames per simulated second once
             ``render()`` is called in an episode (``envs/video.py``).
         render_fps: capture rate of a camera ``render_view``; must divide ``hz``.
+        mode: deprecated alias of ``split`` (warns).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": RENDER_FPS}
@@ -82,12 +83,15 @@ class RavensEnv(gym.Env):
         heightmap_source: str = "cameras",
         include_cameras: bool = False,
         camera_noise: bool = False,
-        mode: str = "train",
+        split: str = "train",
         hz: int = 480,
         render_view: str = "topdown",
         render_fps: int = VIDEO_FPS,
         include_state: bool = False,
+        *,
+        mode: str | None = None,
     ):
+        split = resolve_split(split, mode, "train", "RavensEnv")
         task_cls = get_task_class(task)
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode: expected 'rgb_array' or None, got {render_mode!r}")
@@ -101,7 +105,7 @@ class RavensEnv(gym.Env):
         self.include_cameras = bool(include_cameras)
         self.include_state = bool(include_state)
         self.camera_noise = bool(camera_noise)
-        self.ravens_task = task_cls(mode=mode)
+        self.ravens_task = task_cls(split=split)
         #: Task name and language goal as plain strings (LeRobot reads both).
         self.task = task
         self.task_description = self.ravens_task.description
