@@ -17,8 +17,8 @@ from .. import schema
 from ..schema import SPLITS
 from . import GYM_NAMESPACE, TASK_SHORT_NAMES, TASKS, get_task_class, gym_id, register_envs
 from .gym_env import HEIGHTMAP_SOURCES, RENDER_FPS
-from .video import VIDEO_FPS, check_render_args, install_lerobot_eval_hooks
 from .tasks.base import resolve_split
+from .video import VIDEO_FPS, check_render_args, install_lerobot_eval_hooks
 
 
 def _features() -> dict[str, PolicyFeature]:
