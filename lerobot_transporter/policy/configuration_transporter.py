@@ -59,6 +59,15 @@ class TransporterConfig(PreTrainedConfig):
             ``ravens/models/transport.py``; 1/16 of the query's pixels at 36 bins). With
             place_head="se3" it applies to the regression's query as well. A different model
             from the paper's, trained as such; the fast variant's other half.
+        backbone: the FCNs: "resnet" (default, the paper's ResNet43_8s) or "equivariant": C_N
+            group CNNs for the pick FCN and the transport's key and query (Huang et al. 2022,
+            "Equivariant Transporter Network"; ``policy/equivariant.py``, docs/equivariant.md):
+            the pick logits rotate with the scene, and the query FCN runs once per pick on one
+            window, its n_rotations kernels made from the group structure. Same losses, labels
+            and action format. Not with place_head="se3" nor transport_query="features".
+        group_order: N of the rotation group C_N of backbone="equivariant" [-]: 1, 2 or 4 (4 =
+            90 deg steps, exact on the pixel grid); n_rotations must be a multiple of it.
+            Ignored by backbone="resnet".
         flush_denormal: flush subnormal floats to zero on the CPU (``torch.set_flush_denormal``,
             x86 FTZ/DAZ: a process-wide setting, switched on when the policy is built and at
             each forward) [-]. Values below 1.2e-38 become 0; numbers above are untouched.
@@ -166,6 +175,8 @@ class TransporterConfig(PreTrainedConfig):
     correlation: str = "fft"
     attention_padding: str = "square"
     transport_query: str = "crops"
+    backbone: str = "resnet"
+    group_order: int = 4
     flush_denormal: bool = True
     inference_dtype: str = "float32"
     test_time_rotations: int = 1
@@ -213,6 +224,21 @@ class TransporterConfig(PreTrainedConfig):
             raise ValueError(f"attention_padding: expected 'square' (the paper's) or 'none', got {self.attention_padding!r}")
         if self.transport_query not in ("crops", "features"):
             raise ValueError(f"transport_query: expected 'crops' (the paper's) or 'features', got {self.transport_query!r}")
+        if self.backbone not in ("resnet", "equivariant"):
+            raise ValueError(f"backbone: expected 'resnet' (the paper's) or 'equivariant', got {self.backbone!r}")
+        if isinstance(self.group_order, bool) or self.group_order not in (1, 2, 4):
+            raise ValueError(f"group_order: expected 1, 2 or 4 (C_N rotations exact on the pixel grid), "
+                             f"got {self.group_order!r}")
+        if self.backbone == "equivariant":
+            if self.n_rotations % self.group_order:
+                raise ValueError(f"group_order: n_rotations ({self.n_rotations}) must be a multiple of "
+                                 f"group_order ({self.group_order}) with backbone='equivariant'")
+            if self.place_head != "se2":
+                raise ValueError("backbone: 'equivariant' supports place_head='se2' only (the SE(3) regression "
+                                 f"head needs backbone='resnet'), got place_head={self.place_head!r}")
+            if self.transport_query != "crops":
+                raise ValueError("transport_query: applies to backbone='resnet' only (the equivariant backbone "
+                                 f"always runs its query once per pick), got {self.transport_query!r}")
         if self.inference_dtype not in ("float32", "bfloat16", "auto"):
             raise ValueError(f"inference_dtype: expected 'float32', 'bfloat16' or 'auto', got {self.inference_dtype!r}")
         if isinstance(self.test_time_rotations, bool) or not isinstance(self.test_time_rotations, int) \

@@ -53,8 +53,10 @@ class TransporterPolicy(PreTrainedPolicy):
         config.validate_features()
         self.config = config
         widths = scaled_widths(config.width_divisor)
-        self.attention = Attention(widths, config.attention_padding)
-        if config.place_head == "se3":
+        self.attention = Attention(widths, config.attention_padding) if config.backbone == "resnet" else None
+        if config.backbone == "equivariant":
+            self._build_equivariant(widths)
+        elif config.place_head == "se3":
             self.transport = TransportSE3(config.n_rotations, config.crop_size, config.transport_channels,
                                           config.se3_channels, widths, config.correlation, config.se3_window,
                                           config.se3_rotation_window, config.se3_mlp_width,
@@ -66,6 +68,18 @@ class TransporterPolicy(PreTrainedPolicy):
             if isinstance(module, ResNet43_8s):
                 module.checkpoint = config.activation_checkpointing
         self._flush_denormal()
+
+    def _build_equivariant(self, widths: tuple[int, ...]) -> None:
+        """``backbone="equivariant"``: C_N group-CNN pick and transport (``policy/equivariant.py``)."""
+        from .equivariant import EquivariantAttention, EquivariantResNet, EquivariantTransport
+
+        cfg = self.config
+        self.attention = EquivariantAttention(widths, cfg.attention_padding, cfg.group_order)
+        self.transport = EquivariantTransport(cfg.n_rotations, cfg.crop_size, cfg.transport_channels, widths,
+                                              cfg.correlation, cfg.group_order)
+        for module in self.modules():
+            if isinstance(module, EquivariantResNet):
+                module.checkpoint = cfg.activation_checkpointing
 
     def _flush_denormal(self) -> None:
         """``config.flush_denormal``: subnormal floats flushed to zero on the CPU (process-wide;
