@@ -19,9 +19,11 @@ can be compared.
 ``--impls`` names a correlation ("fft", "grouped", "reference"), optionally with options:
 ``-fast`` (the fast variant: ``attention_padding=none``, ``transport_query=features``),
 ``-ckpt`` (``activation_checkpointing=true``: less memory, recomputed forwards),
+``-equi`` (``backbone=equivariant``, C_4 group CNNs, docs/equivariant.md),
 ``-bf16`` for ``inference_dtype=bfloat16`` and ``-ttr<K>`` for ``test_time_rotations=K``
 (both ``select_action`` only; training always runs float32, one view), e.g. ``fft-bf16-ttr6``.
-``--reference-batch-sizes`` limits the slow reference's training steps to those batch sizes
+``--clock cpu`` times the CPU seconds of each case's process instead of wall time (a machine shared
+with other jobs). ``--reference-batch-sizes`` limits the slow reference's training steps to those batch sizes
 (default: all). ``--compare-tree DIR`` runs every case a second time with the package imported
 from another checkout (e.g. ``git worktree add /tmp/before <commit>``), side by side in the
 same run: rows "before" and "now".
@@ -40,7 +42,16 @@ from pathlib import Path
 
 from lerobot_transporter.machine import cpu_model
 
-OPTIONS = ("fast", "bf16", "ckpt")
+OPTIONS = ("fast", "bf16", "ckpt", "equi")
+
+#: ``--clock``: "wall" (time.perf_counter) or "cpu" (time.process_time: the CPU seconds of the case's own
+#: process, all its threads; far less sensitive than wall time to other jobs on a shared machine).
+CLOCK = {"wall": time.perf_counter, "cpu": time.process_time}
+_CLOCK = ["wall"]
+
+
+def _clock() -> float:
+    return CLOCK[_CLOCK[0]]()
 
 
 def parse_impl(impl: str) -> dict:
@@ -49,8 +60,8 @@ def parse_impl(impl: str) -> dict:
     correlation, options = impl.split("-")[0], impl.split("-")[1:]
     unknown = [o for o in options if o not in OPTIONS and not (o.startswith("ttr") and o[3:].isdigit())]
     if unknown:
-        raise SystemExit(f"--impls: unknown option(s) {unknown} in {impl!r}; expected -fast, -ckpt, -bf16 and/or "
-                         "-ttr<K>")
+        raise SystemExit(f"--impls: unknown option(s) {unknown} in {impl!r}; expected -fast, -ckpt, -equi, -bf16 "
+                         "and/or -ttr<K>")
     kw = {"correlation": correlation}
     if "fast" in options:
         kw.update(attention_padding="none", transport_query="features")
@@ -58,6 +69,8 @@ def parse_impl(impl: str) -> dict:
         kw["inference_dtype"] = "bfloat16"
     if "ckpt" in options:
         kw["activation_checkpointing"] = True
+    if "equi" in options:
+        kw["backbone"] = "equivariant"
     views = next((int(o[3:]) for o in options if o.startswith("ttr")), 1)
     if views > 1:
         kw["test_time_rotations"] = views
@@ -83,7 +96,7 @@ def run_unit(what: str, repeats: int, width_divisor: int, device: str) -> list[f
     times = []
     for _ in range(repeats + 1):
         _sync(device)
-        t = time.perf_counter()
+        t = _clock()
         if what == "train":
             net.zero_grad()
             net(x).sum().backward()
@@ -91,7 +104,7 @@ def run_unit(what: str, repeats: int, width_divisor: int, device: str) -> list[f
             with torch.no_grad():
                 net(x)
         _sync(device)
-        times.append(time.perf_counter() - t)
+        times.append(_clock() - t)
     return times
 
 
@@ -124,20 +137,20 @@ def run_case(impl: str, batch_size: int, repeats: int, threads: int, what: str, 
             policy.train()
             for _ in range(repeats + 1):  # first step is warm-up
                 _sync(device)
-                t = time.perf_counter()
+                t = _clock()
                 loss, _ = policy(batch)
                 opt.zero_grad()
                 loss.backward()
                 opt.step()
                 _sync(device)
-                times.append(time.perf_counter() - t)
+                times.append(_clock() - t)
         else:
             for _ in range(repeats + 1):
                 _sync(device)
-                t = time.perf_counter()
+                t = _clock()
                 policy.select_action(batch)
                 _sync(device)
-                times.append(time.perf_counter() - t)
+                times.append(_clock() - t)
     times = times[1:] if len(times) > 1 else times
     return {
         "impl": impl, "what": what, "batch_size": batch_size, "threads": threads, "device": device,
@@ -169,10 +182,13 @@ def main(argv=None) -> None:
     ap.add_argument("--json", type=Path, default=None, help="also write every case's result as JSON here")
     ap.add_argument("--repeats", type=int, default=2, help="timed repetitions after one warm-up")
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--clock", choices=sorted(CLOCK), default="wall",
+                    help="wall time, or the case process's CPU time (cpu: for a machine shared with other jobs)")
     ap.add_argument("--no-select", action="store_true", help="skip the select_action timing")
     ap.add_argument("--no-train", action="store_true", help="skip the training-step timings")
     ap.add_argument("--case", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    _CLOCK[0] = args.clock
     if args.case:
         impl, bs, what = args.case.split(":")
         print(json.dumps(run_case(impl, int(bs), args.repeats, args.threads, what, args.width_divisor, args.device)))
@@ -196,7 +212,7 @@ def main(argv=None) -> None:
             if tree is not None:
                 env["PYTHONPATH"] = os.pathsep.join([str(tree.resolve()), env.get("PYTHONPATH", "")])
             cmd = [sys.executable, __file__, "--case", f"{impl}:{bs}:{what}", "--repeats", str(args.repeats),
-                   "--threads", str(args.threads), "--width-divisor", str(args.width_divisor), "--device", args.device]
+                   "--threads", str(args.threads), "--clock", args.clock, "--width-divisor", str(args.width_divisor), "--device", args.device]
             proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
             if proc.returncode != 0:
                 print(f"{what} batch {bs} {impl} ({label}) failed:\n{proc.stderr[-2000:]}", file=sys.stderr, flush=True)
@@ -233,6 +249,7 @@ def render(results: list[dict], args, argv=None) -> str:
     lines = [f"Command: `python benchmarks/policy_speed.py {' '.join(argv)}`", "",
              f"TransporterPolicy (width divisor {args.width_divisor}) on {args.device} ({device_name(args.device)}), "
              f"{args.threads} threads, {os.cpu_count()} CPUs, {time.strftime('%Y-%m-%d')}; best of {args.repeats} timed "
+             f"({'CPU time of the process' if args.clock == 'cpu' else 'wall time'}) "
              "repetition(s) after a warm-up; each case in its own process. Units: seconds / one ResNet43_8s "
              "forward+backward (train) or forward (select) on the 384x224 key input, same run.", "",
              f"| what | batch | impl | code | s | s/sample | units | vs {vs} | peak RSS GB |"
