@@ -229,7 +229,7 @@ def test_equivariant_model_trains_on_a_fixed_batch_and_acts():
         loss.backward()
         opt.step()
         losses.append((info["loss_pick"], info["loss_place"]))
-    # 8.06 -> 5.45 and 10.64 -> 1.54 when written (uniform logits: log(80 * 40 * 4) and log(12 * 80 * 40))
+    # 8.06 -> 5.45 and 10.64 -> 1.54 when written (uniform logits: log(80 * 40) and log(12 * 80 * 40))
     assert losses[-1][0] < 0.85 * losses[0][0] and losses[-1][1] < 0.5 * losses[0][1], losses
     action = policy.select_action(batch)
     assert action.shape == (2, 14) and torch.isfinite(action).all()

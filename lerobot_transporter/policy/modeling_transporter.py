@@ -14,6 +14,9 @@ logits as above from channels 0:3, plus z / roll / pitch regressed in a window a
 place (``labels.se3_labels`` gives the targets, after the augmentation's world yaw), with
 ``se3_loss_weight`` x Huber losses added per DoF.
 
+With ``backbone="equivariant"`` the three FCNs are C_N group CNNs (``equivariant.py``): the same
+logits and losses, the query run once per pick, its bins' kernels from the group structure.
+
 Inference (``select_action``) takes the argmax of ``pick_distribution`` and then of
 ``place_distribution`` given that pick; with ``test_time_rotations`` K > 1 both are averaged
 over K rotated copies of the scene (test-time augmentation, beyond the paper).
