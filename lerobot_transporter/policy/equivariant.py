@@ -52,8 +52,8 @@ import torch.nn.functional as F
 import torch.utils.checkpoint
 from torch import Tensor, nn
 
-from .labels import pad_and_normalize
 from .networks import CORRELATIONS, ENCODER_STRIDES, PAPER_WIDTHS, Attention, Transport, rotated_crops
+from .preprocessing import pad_and_normalize
 
 #: Group orders N of C_N whose rotations are exact on the pixel grid (rot90 steps).
 GROUP_ORDERS = (1, 2, 4)
