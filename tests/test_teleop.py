@@ -348,7 +348,7 @@ def start_cli(root: Path, *extra: str, port: int = 0, sigint_ignored: bool = Fal
     pre = (lambda: signal.signal(signal.SIGINT, signal.SIG_IGN)) if sigint_ignored else None
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=ENV,
                          preexec_fn=pre)
-    deadline = time.time() + 120
+    deadline = time.time() + 300  # server start-up took 190-236 s on a loaded 2-core machine
     for line in p.stdout:
         m = re.search(r"listening on (http://\S+/)", line)
         if m:
