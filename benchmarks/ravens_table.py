@@ -56,7 +56,9 @@ def sample_efficiency_flags(recipe: Recipe) -> list[str]:
             "--batch-size", str(recipe.batch_size), "--width-divisor", str(recipe.width_divisor),
             "--lr", str(recipe.lr), "--heightmap-source", recipe.heightmap_source,
             "--aug-rotation-std-deg", f"{recipe.aug_rotation_std_deg:g}",
-            "--val-episodes", str(recipe.val_episodes), "--test-episodes", str(recipe.test_episodes)]  # fmt: skip
+            "--val-episodes", str(recipe.val_episodes), "--test-episodes", str(recipe.test_episodes),
+            *(["--backbone", recipe.backbone, "--group-order", str(recipe.group_order)]
+              if recipe.backbone != "resnet" else [])]  # fmt: skip
 
 
 #: Published mean total reward x100 at 1 / 10 / 100 / 1000 demos (None: not reported).

@@ -60,8 +60,16 @@ def _model(args) -> tuple[str, str]:
     return (args.attention_padding or PAPER_POLICY[0], args.transport_query or PAPER_POLICY[1])
 
 
+def _backbone(args) -> tuple[str, int]:
+    """This invocation's (backbone, group_order); group_order is the equivariant backbone's only."""
+    return (args.backbone, args.group_order if args.backbone == "equivariant" else 4)
+
+
 def _variant(args) -> str | None:
-    """Row/run name of a non-paper model: "fast", "attention-none" or "query-features" (None: the paper's)."""
+    """Row/run name of a non-paper model: "equivariant" (or "equivariant-c<N>" for N != 4), "fast",
+    "attention-none" or "query-features" (None: the paper's)."""
+    if args.backbone == "equivariant":
+        return "equivariant" if args.group_order == 4 else f"equivariant-c{args.group_order}"
     model = _model(args)
     if model == PAPER_POLICY:
         return None
@@ -215,8 +223,11 @@ def _same_run(cfg: dict, task: str, n: int, args) -> bool:
     default_rot = _default_aug_rotation_std_deg()
     rot = default_rot if args.aug_rotation_std_deg is None else args.aug_rotation_std_deg
     # runs made before the fast variant existed are the paper model's
+    # runs made before the equivariant backbone existed are the resnet's
+    saved_backbone = pol.get("backbone", "resnet")
+    saved = (saved_backbone, pol.get("group_order", 4) if saved_backbone == "equivariant" else 4)
     same_model = ((pol.get("attention_padding", "square"), pol.get("transport_query", "crops"))
-                  == _model(args))
+                  == _model(args)) and saved == _backbone(args)
     return (same_model and cfg.get("seed", DEFAULT_SEED) == args.seed and cfg.get("batch_size") == args.batch_size and pol.get("lr") == args.lr
             and pol.get("aug_rotation_std_deg", default_rot) == rot
             and pol.get("width_divisor") == args.width_divisor and cfg.get("dataset", {}).get("episodes") == list(range(n))
@@ -265,7 +276,9 @@ def train(task: str, n: int, demo_root: Path, run_dir: Path, args, save_every: i
              *([f"--policy.aug_rotation_std_deg={args.aug_rotation_std_deg}"]
                if args.aug_rotation_std_deg is not None else []),
              *([f"--policy.attention_padding={_model(args)[0]}", f"--policy.transport_query={_model(args)[1]}"]
-               if _variant(args) else []),
+               if _variant(args) and args.backbone == "resnet" else []),
+             *([f"--policy.backbone={args.backbone}", f"--policy.group_order={args.group_order}"]
+               if args.backbone == "equivariant" else []),
              f"--policy.lr={args.lr}", f"--policy.device={args.device}", f"--dataset.repo_id=local/ravens_{task}",
              f"--dataset.root={demo_root}", f"--dataset.episodes={episodes}", f"--steps={args.steps}",
              f"--batch_size={args.batch_size}", f"--seed={args.seed}", f"--save_freq={save_every}", "--env_eval_freq=0", "--num_workers=0",
@@ -445,6 +458,11 @@ def build_parser() -> argparse.ArgumentParser:
                     help="policy attention_padding alone (one half of --fast; default: the paper's square)")
     ap.add_argument("--transport-query", choices=["crops", "features"], default=None,
                     help="policy transport_query alone (the other half of --fast; default: the paper's crops)")
+    ap.add_argument("--backbone", choices=["resnet", "equivariant"], default="resnet",
+                    help="policy backbone: resnet (the paper's FCNs) or equivariant (C_N group CNNs, "
+                         "docs/equivariant.md); equivariant runs get their own run directories (_equivariant) and rows")
+    ap.add_argument("--group-order", type=int, choices=[1, 2, 4], default=4,
+                    help="policy group_order, N of C_N for --backbone equivariant (default 4)")
     ap.add_argument("--seed", type=int, default=DEFAULT_SEED,
                     help="training seed (lerobot-train --seed: initialisation, batch order, augmentation); "
                          f"a seed other than {DEFAULT_SEED} gets its own run directories (_seed<s>) and rows")
@@ -473,6 +491,9 @@ def main(argv=None) -> None:
         ap.error(f"--aug-rotation-std-deg: expected a number of degrees >= 0, got {args.aug_rotation_std_deg}")
     if args.test_time_rotations < 1:
         ap.error(f"--test-time-rotations: expected an integer >= 1, got {args.test_time_rotations}")
+    if args.backbone == "equivariant" and (args.fast or args.attention_padding or args.transport_query):
+        ap.error("--backbone equivariant: --fast, --attention-padding and --transport-query are options of the "
+                 "resnet backbone (the equivariant query always runs once per pick)")
     if max(eval_steps) > args.steps:
         ap.error(f"--eval-steps: {max(eval_steps)} is beyond --steps {args.steps}")
     save_every = args.save_every or __import__("math").gcd(*eval_steps)

@@ -25,6 +25,9 @@ class Recipe:
     aug_rotation_std_deg: float  # the policy's training-augmentation rotation std [deg]
     # --- observations (ravens-record and the env) ---
     heightmap_source: str  # "orthographic" (rendered) or "cameras" (fused from the three RGB-D cameras)
+    # --- model (the policy's backbone; docs/equivariant.md) ---
+    backbone: str = "resnet"  # "resnet": the paper's ResNet43_8s FCNs; "equivariant": C_N group CNNs
+    group_order: int = 4  # N of C_N for backbone="equivariant" (ignored by "resnet")
     # --- evaluation (lerobot-eval) ---
     val_episodes: int = 20  # validation seeds 5000+ choose the checkpoint
     test_episodes: int = 100  # test seeds 1000+ score it
@@ -36,6 +39,10 @@ class Recipe:
         if self.heightmap_source not in ("orthographic", "cameras"):
             raise ValueError(f"Recipe {self.name}: heightmap_source must be 'orthographic' or 'cameras', "
                              f"got {self.heightmap_source!r}")
+        if self.backbone not in ("resnet", "equivariant"):
+            raise ValueError(f"Recipe {self.name}: backbone must be 'resnet' or 'equivariant', got {self.backbone!r}")
+        if self.group_order not in (1, 2, 4):
+            raise ValueError(f"Recipe {self.name}: group_order must be 1, 2 or 4, got {self.group_order!r}")
 
     @property
     def save_every(self) -> int:
@@ -44,11 +51,15 @@ class Recipe:
         return math.gcd(*self.eval_steps)
 
     def train_overrides(self) -> dict:
-        """The recipe as lerobot-train config fields (dotted names, as on its command line)."""
-        return {"steps": self.steps, "batch_size": self.batch_size, "save_freq": self.save_every,
-                "policy.width_divisor": self.width_divisor, "policy.lr": self.lr,
-                "policy.aug_rotation_std_deg": self.aug_rotation_std_deg,
-                "env.heightmap_source": self.heightmap_source}  # fmt: skip
+        """The recipe as lerobot-train config fields (dotted names, as on its command line); the
+        backbone fields only where they differ from the paper model's."""
+        fields = {"steps": self.steps, "batch_size": self.batch_size, "save_freq": self.save_every,
+                  "policy.width_divisor": self.width_divisor, "policy.lr": self.lr,
+                  "policy.aug_rotation_std_deg": self.aug_rotation_std_deg,
+                  "env.heightmap_source": self.heightmap_source}  # fmt: skip
+        if self.backbone != "resnet":
+            fields.update({"policy.backbone": self.backbone, "policy.group_order": self.group_order})
+        return fields
 
 
 RECIPES = {
@@ -62,6 +73,15 @@ RECIPES = {
         description="1/8-width networks, 2000 steps at batch 2, Adam lr 3e-4, rotation augmentation std 180 deg, "
                     "orthographic heightmaps; checkpoints 1000 and 2000 validated on 20 episodes (seeds 5000+), "
                     "the best tested on 100 (seeds 1000+)"),
+    # cpu-v1 with the rotation-equivariant backbone (C_4 group CNNs, docs/equivariant.md): the
+    # side-by-side rows of the equivariant model against the paper's under the same budget.
+    "cpu-v1-equi": Recipe(
+        name="cpu-v1-equi", steps=2000, eval_steps=(1000, 2000), batch_size=2, width_divisor=8, lr=3e-4,
+        aug_rotation_std_deg=180.0, heightmap_source="orthographic", backbone="equivariant", group_order=4,
+        description="cpu-v1 with backbone=equivariant (C_4 group CNNs, the query run once per pick): 1/8-width "
+                    "networks, 2000 steps at batch 2, Adam lr 3e-4, rotation augmentation std 180 deg, orthographic "
+                    "heightmaps; checkpoints 1000 and 2000 validated on 20 episodes (seeds 5000+), the best tested "
+                    "on 100 (seeds 1000+)"),
     # The paper's protocol (Ravens' train.py: 40k steps at batch 1, lr 1e-4, full-size networks).
     "paper": Recipe(
         name="paper", steps=40000, eval_steps=(1000, 2000, 5000, 10000, 20000, 40000), batch_size=1,

@@ -224,3 +224,29 @@ def test_a_training_seed_gets_its_own_run_and_reaches_lerobot_train(se, tmp_path
     se._run_dir(other, task, 1).mkdir(parents=True)
     se.train(task, 1, tmp_path / "demos", se._run_dir(other, task, 1), other, 500)
     assert "--seed=1001" in calls[0]
+
+
+def test_the_equivariant_backbone_gets_its_own_run_and_reaches_lerobot_train(se, tmp_path, monkeypatch):
+    """--backbone equivariant trains into n<d>_equivariant (n<d>_equivariant-c2 for --group-order 2),
+    passes both policy fields to lerobot-train, never reuses a resnet run (nor one of another group
+    order), and refuses the resnet-only options."""
+    task = "block-insertion"
+    plain = _args(se, tmp_path)
+    equi, c2 = _args(se, tmp_path, "--backbone", "equivariant"), _args(se, tmp_path, "--backbone", "equivariant",
+                                                                       "--group-order", "2")
+    assert se._variant(equi) == "equivariant" and se._run_dir(equi, task, 1).name == "n1_equivariant"
+    assert se._run_dir(c2, task, 1).name == "n1_equivariant-c2"
+    resnet_cfg = _train_config(se, plain, task, 1)
+    assert se._same_run(resnet_cfg, task, 1, plain) and not se._same_run(resnet_cfg, task, 1, equi)
+    equi_cfg = _train_config(se, equi, task, 1)
+    equi_cfg["policy"].update(backbone="equivariant", group_order=4)
+    assert se._same_run(equi_cfg, task, 1, equi)
+    assert not se._same_run(equi_cfg, task, 1, c2) and not se._same_run(equi_cfg, task, 1, plain)
+    calls = []
+    monkeypatch.setattr(se, "run", lambda cmd, log: calls.append(cmd))
+    se._run_dir(c2, task, 1).mkdir(parents=True)
+    se.train(task, 1, tmp_path / "demos", se._run_dir(c2, task, 1), c2, 500)
+    assert "--policy.backbone=equivariant" in calls[0] and "--policy.group_order=2" in calls[0]
+    assert not any(a.startswith("--policy.transport_query") for a in calls[0])
+    with pytest.raises(SystemExit):
+        se.main(["--backbone", "equivariant", "--fast", "--workdir", str(tmp_path / "w")])

@@ -56,3 +56,27 @@ def test_a_recipe_with_checkpoints_beyond_its_schedule_is_refused():
     with pytest.raises(ValueError, match="heightmap_source must be"):
         Recipe(name="x", steps=100, eval_steps=(100,), batch_size=1, width_divisor=1, lr=1e-4,
                aug_rotation_std_deg=60.0, heightmap_source="top")
+    with pytest.raises(ValueError, match="backbone must be 'resnet' or 'equivariant'"):
+        Recipe(name="x", steps=100, eval_steps=(100,), batch_size=1, width_divisor=1, lr=1e-4,
+               aug_rotation_std_deg=60.0, heightmap_source="orthographic", backbone="vit")
+
+
+def test_the_equivariant_recipe_is_cpu_v1_with_the_equivariant_backbone():
+    """cpu-v1-equi differs from cpu-v1 in the backbone only, and says so to lerobot-train and to
+    benchmarks/sample_efficiency.py; cpu-v1 passes no backbone field (the paper model's default)."""
+    from dataclasses import asdict
+
+    from lerobot_transporter.recipes import RECIPES
+
+    from _helpers import load_benchmark
+
+    plain, equi = RECIPES["cpu-v1"], RECIPES["cpu-v1-equi"]
+    differ = {k for k, v in asdict(plain).items() if asdict(equi)[k] != v}
+    assert differ == {"name", "description", "backbone"}
+    assert "policy.backbone" not in plain.train_overrides()
+    assert equi.train_overrides() == {**plain.train_overrides(), "policy.backbone": "equivariant",
+                                      "policy.group_order": 4}
+    rt = load_benchmark("ravens_table")
+    flags = rt.sample_efficiency_flags(equi)
+    assert flags[:len(rt.sample_efficiency_flags(plain))] == rt.sample_efficiency_flags(plain)
+    assert flags[-4:] == ["--backbone", "equivariant", "--group-order", "4"]
