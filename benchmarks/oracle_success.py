@@ -25,20 +25,13 @@ def _episode(job):
 
     import lerobot_transporter.envs  # noqa: F401
     from lerobot_transporter.envs import gym_id
+    from lerobot_transporter.envs.oracle_episode import run_oracle_episode
 
     env = _ENVS.get((task, split))
     if env is None:
         env = _ENVS[(task, split)] = gym.make(gym_id(task), heightmap_source="orthographic", split=split)
     t0 = time.perf_counter()
-    env.reset(seed=seed)
-    total, done = 0.0, False
-    while not done:
-        action = env.unwrapped.oracle_action()
-        if action is None:
-            break
-        _, r, term, trunc, _ = env.step(action)
-        total += r
-        done = term or trunc
+    total = run_oracle_episode(env, seed).total_reward
     return task, seed, total, time.perf_counter() - t0
 
 

@@ -35,16 +35,11 @@ def run_oracle(env, seed):
 
     Returns (total reward, steps, last info); fails if the oracle gives up early.
     """
-    _, info = env.reset(seed=seed)
-    total, steps, done = 0.0, 0, False
-    while not done:
-        action = env.unwrapped.oracle_action()
-        assert action is not None, f"seed {seed}: the oracle gave up after {steps} steps"
-        _, reward, terminated, truncated, info = env.step(action)
-        total += reward
-        steps += 1
-        done = terminated or truncated
-    return total, steps, info
+    from lerobot_transporter.envs.oracle_episode import run_oracle_episode
+
+    ep = run_oracle_episode(env, seed)
+    assert not ep.gave_up, f"seed {seed}: the oracle gave up after {ep.steps} steps"
+    return ep.total_reward, ep.steps, ep.info
 
 
 def scene_state(env):

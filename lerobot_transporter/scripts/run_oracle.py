@@ -52,6 +52,7 @@ def main(argv=None) -> int:
     from tqdm import tqdm
 
     from lerobot_transporter.envs import get_task_class, gym_id
+    from lerobot_transporter.envs.oracle_episode import run_oracle_episode
 
     try:
         get_task_class(args.task)
@@ -64,18 +65,9 @@ def main(argv=None) -> int:
     for i in bar:
         seed = args.seed + 2 * i
         t0 = time.perf_counter()
-        obs, info = env.reset(seed=seed)
-        frames = [obs["pixels"]["color"]]
-        total, steps, done = 0.0, 0, False
-        while not done:
-            action = env.unwrapped.oracle_action()
-            if action is None:
-                break
-            obs, reward, term, trunc, info = env.step(action)
-            frames.append(obs["pixels"]["color"])
-            total += reward
-            steps += 1
-            done = term or trunc
+        frames = []
+        ep = run_oracle_episode(env, seed, on_obs=lambda obs, frames=frames: frames.append(obs["pixels"]["color"]))
+        total, steps = ep.total_reward, ep.steps
         totals.append(total)
         record = {"seed": seed, "total_reward": round(total, 4), "steps": steps, "seconds": round(time.perf_counter() - t0, 3)}
         if args.save_frames is not None:

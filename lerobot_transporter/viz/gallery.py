@@ -20,22 +20,15 @@ def oracle_episode(task: str, seed: int, source: str = "cameras") -> dict:
 
     import lerobot_transporter.envs  # noqa: F401  (registers the ids)
     from lerobot_transporter.envs import gym_id
+    from lerobot_transporter.envs.oracle_episode import run_oracle_episode
 
     env = gym.make(gym_id(task), heightmap_source=source)
     try:
-        obs, info = env.reset(seed=seed)
-        first = obs["pixels"]["color"]
-        total, steps, done = 0.0, 0, False
-        while not done:
-            action = env.unwrapped.oracle_action()
-            if action is None:
-                break
-            obs, r, term, trunc, info = env.step(action)
-            total, steps, done = total + float(r), steps + 1, term or trunc
+        ep = run_oracle_episode(env, seed)
     finally:
         env.close()
-    return {"first": first, "last": obs["pixels"]["color"], "steps": steps, "total_reward": total,
-            "success": bool(info.get("is_success", False))}
+    return {"first": ep.first_obs["pixels"]["color"], "last": ep.last_obs["pixels"]["color"], "steps": ep.steps,
+            "total_reward": ep.total_reward, "success": ep.success}
 
 
 def panel(color: np.ndarray, label: str, scale: int = 2) -> np.ndarray:
