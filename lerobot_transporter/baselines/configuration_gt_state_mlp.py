@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
 
-from ..policy.optim import TransporterAdamConfig
+from ..policy.optim import SingleStepAdamPolicyConfig
 from ..schema import ACTION_DIM, FEATURE_ACTION, FEATURE_ENV_STATE, PIXEL_SIZE, env_state_dim
 
 #: Tasks whose boxes vary in size: the state input adds each object's bounding box (the paper:
@@ -36,7 +36,7 @@ MISSING_STATE_HINT = ("record the dataset with `ravens-record --include-state`, 
 
 @PreTrainedConfig.register_subclass("gt_state_mlp")
 @dataclass
-class GtStateMlpConfig(PreTrainedConfig):
+class GtStateMlpConfig(SingleStepAdamPolicyConfig, PreTrainedConfig):
     """Fields (units in brackets).
 
     Inputs
@@ -197,24 +197,7 @@ class GtStateMlpConfig(PreTrainedConfig):
 
     # ---- PreTrainedConfig contract ---------------------------------------------------
 
-    @property
-    def observation_delta_indices(self) -> None:
-        return None
-
-    @property
-    def action_delta_indices(self) -> None:
-        return None
-
-    @property
-    def reward_delta_indices(self) -> None:
-        return None
-
-    def get_optimizer_preset(self) -> TransporterAdamConfig:
-        return TransporterAdamConfig(lr=self.lr, eps=self.adam_eps, grad_clip_norm=self.grad_clip_norm,
-                                     fused=self.adam_fused)
-
-    def get_scheduler_preset(self) -> None:
-        return None
+    # observation/action/reward delta indices, optimizer and scheduler presets: SingleStepAdamPolicyConfig
 
     def validate_features(self) -> None:
         """Check the state input and the action output; raise naming the feature, the option that

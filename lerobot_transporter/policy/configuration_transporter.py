@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
 
-from .optim import TransporterAdamConfig
+from .optim import SingleStepAdamPolicyConfig
 
 ACTION_KEY = "action"
 ACTION_DIM = 14
@@ -22,7 +22,7 @@ ACTION_DIM = 14
 
 @PreTrainedConfig.register_subclass("transporter")
 @dataclass
-class TransporterConfig(PreTrainedConfig):
+class TransporterConfig(SingleStepAdamPolicyConfig, PreTrainedConfig):
     """Fields (units in brackets).
 
     Inputs
@@ -303,24 +303,7 @@ class TransporterConfig(PreTrainedConfig):
 
     # ---- PreTrainedConfig contract ---------------------------------------------------
 
-    @property
-    def observation_delta_indices(self) -> None:
-        return None
-
-    @property
-    def action_delta_indices(self) -> None:
-        return None
-
-    @property
-    def reward_delta_indices(self) -> None:
-        return None
-
-    def get_optimizer_preset(self) -> TransporterAdamConfig:
-        return TransporterAdamConfig(lr=self.lr, eps=self.adam_eps, grad_clip_norm=self.grad_clip_norm,
-                                     fused=self.adam_fused)
-
-    def get_scheduler_preset(self) -> None:
-        return None
+    # observation/action/reward delta indices, optimizer and scheduler presets: SingleStepAdamPolicyConfig
 
     def validate_features(self) -> None:
         """Check that the inputs/outputs are what the policy needs; raise naming the feature.

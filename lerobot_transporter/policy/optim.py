@@ -38,3 +38,29 @@ class TransporterAdamConfig(AdamConfig):
         kwargs.pop("grad_clip_norm")
         fused = kwargs.pop("fused") and _devices(params) <= set(FUSED_DEVICES)
         return torch.optim.Adam(params, **kwargs, fused=fused or None)
+
+
+class SingleStepAdamPolicyConfig:
+    """The part of LeRobot's ``PreTrainedConfig`` contract shared by this project's policies (the
+    Transporter and the GT-State baselines): one observation frame in, one action out (no delta
+    indices), the fused Adam above from the config's ``lr``, ``adam_eps``, ``grad_clip_norm`` and
+    ``adam_fused`` fields, no scheduler. A mixin placed before ``PreTrainedConfig`` in the bases."""
+
+    @property
+    def observation_delta_indices(self) -> None:
+        return None
+
+    @property
+    def action_delta_indices(self) -> None:
+        return None
+
+    @property
+    def reward_delta_indices(self) -> None:
+        return None
+
+    def get_optimizer_preset(self) -> TransporterAdamConfig:
+        return TransporterAdamConfig(lr=self.lr, eps=self.adam_eps, grad_clip_norm=self.grad_clip_norm,
+                                     fused=self.adam_fused)
+
+    def get_scheduler_preset(self) -> None:
+        return None
