@@ -200,15 +200,18 @@ def test_real_shape_is_equivariant_to_half_turns():
     torch.testing.assert_close(place2, rot(place, 2), rtol=0, atol=1e-9 * place.abs().max().item())
 
 
-def test_query_runs_once_per_pick_on_one_window():
-    policy = eq_policy()
+@pytest.mark.parametrize("transport_channels, channels", [(3, 4), (8, 8), (2, 4)])
+def test_query_runs_once_per_pick_on_one_window(transport_channels, channels):
+    """One query forward per pick, on one 33 x 33 window; transport_channels counts correlation
+    channels: max(1, c // 4) regular fields of 4 group channels."""
+    policy = eq_policy(transport_channels=transport_channels)
     seen = []
     policy.transport.query.register_forward_hook(lambda m, args, out: seen.append(tuple(args[0].shape)))
     raw, p0 = scene(policy, B=3)
     with torch.no_grad():
         key, kernel = policy.transport.features(raw, p0)
     assert seen == [(3, 6, 33, 33)]
-    assert kernel.shape == (3, 12, 3 * 4, 17, 17) and key.shape == (3, 12, 56, 56)
+    assert kernel.shape == (3, 12, channels, 17, 17) and key.shape == (3, channels, 56, 56)
 
 
 # --------------------------------------------------------------------------------------

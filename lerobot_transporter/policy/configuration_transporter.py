@@ -43,7 +43,8 @@ class TransporterConfig(SingleStepAdamPolicyConfig, PreTrainedConfig):
         n_rotations: number of place rotation bins over 360 deg [-] (36 -> 10 deg bins).
         crop_size: side of the square query crop around the pick [px]; the transport input is
             zero-padded by crop_size / 2 on every side. Must be a multiple of 8.
-        transport_channels: output channels of the key and query FCNs [-] (3 in the paper).
+        transport_channels: output channels of the key and query FCNs [-] (3 in the paper); with
+            backbone="equivariant", max(1, transport_channels // group_order) regular fields.
         width_divisor: divide every ResNet43_8s width by this [-]. 1 = paper size (use it for
             real training); larger values only for tests and smoke runs.
         correlation: implementation of the 36-rotation cross-correlation: "fft" (default,

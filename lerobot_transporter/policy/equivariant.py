@@ -26,8 +26,9 @@ the pick logits.
 
 Place (``EquivariantTransport``): key FCN on the padded scene and query FCN on ONE odd window
 around the pick (side ``equivariant_query_window(crop)``, big enough to hold the crop turned by
-any angle), both with ``transport_channels`` regular output fields (transport_channels * N
-correlation channels). The kernel of bin k (angle theta_k = k * 360 / n) is the query feature map
+any angle), both with max(1, transport_channels // N) regular output fields: ``transport_channels``
+counts correlation channels, as every stage width does (3 -> one field of 4 channels at N = 4,
+about the paper model's 3; the FFT correlation's cost grows with them). The kernel of bin k (angle theta_k = k * 360 / n) is the query feature map
 sampled at the crop's offsets turned by theta_k (the nearest-neighbour map of the paper's
 ``rotated_crops``), with the group channels rolled by j(k) = the group element nearest theta_k.
 For bins that are group elements this is the group action itself, exact; for the others it
@@ -266,8 +267,8 @@ def bin_group_elements(n_rotations: int, group_order: int) -> Tensor:
 
 
 class EquivariantTransport(Transport):
-    """``networks.Transport`` with C_N-equivariant key and query FCNs (``transport_channels``
-    regular fields each); the query FCN runs once per pick, on an odd window centred on it, and
+    """``networks.Transport`` with C_N-equivariant key and query FCNs (max(1, ``out_channels`` // N)
+    regular fields each: ``out_channels`` counts channels, like the stage widths); the query FCN runs once per pick, on an odd window centred on it, and
     the n bins' kernels come from the group structure (module docstring). Output: logits
     (B, n, H, W), the same correlation as the paper model's."""
 
@@ -284,8 +285,9 @@ class EquivariantTransport(Transport):
         self.correlation = correlation
         self.query_mode = "equivariant"
         self.group_order = group_order
-        self.key = EquivariantResNet(6, out_channels, widths, group_order)
-        self.query = EquivariantResNet(6, out_channels, widths, group_order)
+        fields = max(1, out_channels // group_order)
+        self.key = EquivariantResNet(6, fields, widths, group_order)
+        self.query = EquivariantResNet(6, fields, widths, group_order)
         self.register_buffer("bin_elements", bin_group_elements(n_rotations, group_order), persistent=False)
 
     def query_window(self, raw: Tensor, p0: Tensor) -> Tensor:
