@@ -3,7 +3,7 @@
 LeRobot's ``register_third_party_plugins()`` imports every installed distribution whose
 name starts with ``lerobot_policy_``; this module is that distribution's import name.
 Importing it registers the env type ``ravens``, the policy type ``transporter`` (once the
-policy package is present) and the baseline policy type ``gt_state_mlp``. It imports no
+policy package is present) and the baseline policy types ``gt_state_mlp`` and ``conv_mlp``. It imports no
 simulator: pybullet loads only when an env is built, so a simulator problem can never hide a
 registered type.
 """
@@ -24,6 +24,11 @@ try:  # the paper's baselines: policy type ``gt_state_mlp`` (lerobot_transporter
     from lerobot_transporter.baselines.configuration_gt_state_mlp import GtStateMlpConfig  # noqa: F401
 except Exception:  # pragma: no cover - keep the other types usable whatever happens here
     _log.exception("lerobot_policy_transporter: could not register the 'gt_state_mlp' policy type")
+
+try:  # ConvMLP: policy type ``conv_mlp``
+    from lerobot_transporter.baselines.configuration_conv_mlp import ConvMlpConfig  # noqa: F401
+except Exception:  # pragma: no cover - keep the other types usable whatever happens here
+    _log.exception("lerobot_policy_transporter: could not register the 'conv_mlp' policy type")
 
 try:
     from lerobot_transporter.envs.configuration_ravens import RavensEnvConfig  # noqa: F401

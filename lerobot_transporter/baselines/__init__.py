@@ -2,23 +2,30 @@
 
 * ``gt_state_mlp`` (``GtStateMlpConfig``): the GT-State MLP, 2-step and 3-step SE(3) GT-State
   MLPs (``steps`` 1, 2, 3) on ``observation.environment_state``.
+* ``conv_mlp`` (``ConvMlpConfig``): ConvMLP, three convolutional layers, a spatial soft-argmax
+  and the same mixture-density MLP, on the Transporter's colour and height maps.
 
-The configuration registers the type on import; the policy class and processors load lazily
-(``from lerobot_transporter.baselines import GtStateMlpPolicy``). docs/baselines.md.
+The configurations register their types on import; the policy classes and processors load
+lazily (``from lerobot_transporter.baselines import GtStateMlpPolicy``). docs/baselines.md.
 """
 
+from .configuration_conv_mlp import ConvMlpConfig
 from .configuration_gt_state_mlp import GtStateMlpConfig
 
-__all__ = ["GtStateMlpConfig", "GtStateMlpPolicy", "make_gt_state_mlp_pre_post_processors"]
+_LAZY = {
+    "GtStateMlpPolicy": ("modeling_gt_state_mlp", "GtStateMlpPolicy"),
+    "make_gt_state_mlp_pre_post_processors": ("processor_gt_state_mlp", "make_gt_state_mlp_pre_post_processors"),
+    "ConvMlpPolicy": ("modeling_conv_mlp", "ConvMlpPolicy"),
+    "make_conv_mlp_pre_post_processors": ("processor_conv_mlp", "make_conv_mlp_pre_post_processors"),
+}
+
+__all__ = ["ConvMlpConfig", "GtStateMlpConfig", *_LAZY]
 
 
 def __getattr__(name: str):
-    if name == "GtStateMlpPolicy":
-        from .modeling_gt_state_mlp import GtStateMlpPolicy
+    if name in _LAZY:
+        import importlib
 
-        return GtStateMlpPolicy
-    if name == "make_gt_state_mlp_pre_post_processors":
-        from .processor_gt_state_mlp import make_gt_state_mlp_pre_post_processors
-
-        return make_gt_state_mlp_pre_post_processors
+        module, attr = _LAZY[name]
+        return getattr(importlib.import_module(f"{__name__}.{module}"), attr)
     raise AttributeError(name)

@@ -1,0 +1,185 @@
+"""``ConvMlpConfig``: the ConvMLP baseline of Zeng et al. 2020 (LeRobot policy type ``conv_mlp``).
+
+ConvMLP (after Levine et al. 2016, as the paper's appendix "Additional Baseline Details"
+describes it): three convolutional layers (64, 64, 64 channels) on the same top-down colour and
+height maps as the Transporter, the height map through its own 7x7 layer and fused with the
+colour after the first layer, a spatial soft-argmax (an expected image position per channel),
+then an MLP (128, 128) regressing the pick and place poses as a mixture of 26 Gaussians at
+training temperature 2.5 (1 m weighs as 0.1 rad). Adam lr 2e-4; the paper trains 20k steps at
+batch 4 (``--batch_size=4 --steps=20000``). Same random SE(2) augmentation as the image models.
+
+Departures from the paper, all fields: the first colour layer starts from scratch (the paper
+initialises it from ImageNet GoogLeNet; no installed package ships those weights here), and the
+pick and place heights are regressed too (``regress_z``, as the GT-State MLP here: this
+project's primitives start their slow descent just above the commanded height). Importing this
+module registers the type with LeRobot; it imports neither a simulator nor the model.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
+
+from ..policy.optim import SingleStepAdamPolicyConfig
+from ..schema import ACTION_DIM, FEATURE_ACTION
+
+COLOR_KEY = "observation.images.color"
+HEIGHT_KEY = "observation.heightmap"
+
+
+@PreTrainedConfig.register_subclass("conv_mlp")
+@dataclass
+class ConvMlpConfig(SingleStepAdamPolicyConfig, PreTrainedConfig):
+    """Fields (units in brackets).
+
+    Inputs (the Transporter's: ``TransporterConfig``)
+        color_key: feature key of the top-down colour map, (3, H, W) in [0, 1] or uint8.
+        height_key: feature key of the top-down height map, (1, H, W) or (H, W), in ``height_unit``.
+        height_unit: "mm" (this project's datasets and env) or "m".
+        done_key: batch key flagging an episode's final observation (no loss). "": every frame.
+        bounds: workspace (x_min, x_max, y_min, y_max, z_min, z_max) [m]; pixel (row, col) is at
+            x = x_min + col * pixel_size, y = y_min + row * pixel_size.
+        pixel_size: side of one map pixel [m] (with ``bounds``: 320 x 160 for Ravens).
+
+    Model
+        conv_channels: output channels of the three convolutional layers [-] (64, 64, 64; the
+            first is the colour layer's, and the height layer's too: the second layer sees both).
+        hidden_dims: MLP widths [-] (128, 128).
+        dropout: dropout after each hidden layer [-] (0: the paper found it hurt here).
+        sinusoid: feed ``[z, cos z, sin z]`` of the soft-argmax features ``z`` to the MLP (the
+            paper: it improved generalisation).
+        num_gaussians: mixture components [-] (26). temperature: mixture-weight softmax
+            temperature [-] (2.5). angle_scale: angles enter the targets as ``angle_scale * rad``
+            beside metres [-] (0.1).
+        regress_z: also regress the pick and place heights [m] (not in the paper, which puts both
+            at z = 0.02 m). False: both at ``fixed_z`` [m].
+        action_selection: "sample" (a component by weight, then a Gaussian draw with variance
+            var^sample_variance_power; the public code's agent) or "mode" (the heaviest
+            component's mean).
+
+    Training
+        augment: random SE(2) augmentation of the maps and the targets in ``forward``.
+        aug_rotation_std_deg: rotation standard deviation [deg] (60, the paper's).
+        lr: Adam learning rate [-] (2e-4). adam_eps: Adam epsilon [-] (1e-7). adam_fused: torch's
+            fused Adam where available. grad_clip_norm: 0 disables [-].
+    """
+
+    # inputs
+    color_key: str = COLOR_KEY
+    height_key: str = HEIGHT_KEY
+    height_unit: str = "mm"
+    done_key: str = "next.done"
+    bounds: tuple[float, float, float, float, float, float] = (0.25, 0.75, -0.5, 0.5, 0.0, 0.28)
+    pixel_size: float = 0.003125
+
+    # model
+    conv_channels: tuple[int, int, int] = (64, 64, 64)
+    hidden_dims: tuple[int, ...] = (128, 128)
+    dropout: float = 0.0
+    sinusoid: bool = True
+    num_gaussians: int = 26
+    temperature: float = 2.5
+    angle_scale: float = 0.1
+    regress_z: bool = True
+    fixed_z: float = 0.02
+    action_selection: str = "sample"
+    sample_variance_power: float = 4.0
+
+    # training
+    augment: bool = True
+    aug_rotation_std_deg: float = 60.0
+    lr: float = 2e-4
+    adam_eps: float = 1e-7
+    adam_fused: bool = True
+    grad_clip_norm: float = 0.0
+
+    # LeRobot
+    push_to_hub: bool = False  # the base default (True) would demand --policy.repo_id
+    normalization_mapping: dict[str, NormalizationMode] = field(
+        default_factory=lambda: {
+            "VISUAL": NormalizationMode.IDENTITY,  # Ravens' fixed colour normalisation, in the model
+            "STATE": NormalizationMode.IDENTITY,
+            "ENV": NormalizationMode.IDENTITY,
+            "ACTION": NormalizationMode.IDENTITY,
+        }
+    )
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.height_unit not in ("mm", "m"):
+            raise ValueError(f"height_unit: expected 'mm' or 'm', got {self.height_unit!r}")
+        if len(self.bounds) != 6:
+            raise ValueError(f"bounds: expected 6 numbers (x_min, x_max, y_min, y_max, z_min, z_max), got {self.bounds}")
+        if not self.pixel_size > 0:
+            raise ValueError(f"pixel_size: expected metres > 0, got {self.pixel_size}")
+        h, w = self.image_shape
+        if min(h, w) < 16:
+            raise ValueError(f"bounds/pixel_size give a {h}x{w} image; ConvMLP needs both sides >= 16 "
+                             "(7x7 stride-2 layer, then two 5x5 layers)")
+        if len(self.conv_channels) != 3 or any(int(c) < 1 for c in self.conv_channels):
+            raise ValueError(f"conv_channels: expected three positive channel counts, got {self.conv_channels}")
+        if not self.hidden_dims or any(int(d) < 1 for d in self.hidden_dims):
+            raise ValueError(f"hidden_dims: expected one or more positive widths, got {self.hidden_dims}")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ValueError(f"dropout: expected a probability in [0, 1), got {self.dropout}")
+        if self.num_gaussians < 1:
+            raise ValueError(f"num_gaussians: expected >= 1, got {self.num_gaussians}")
+        if not self.temperature > 0 or not self.angle_scale > 0:
+            raise ValueError(f"temperature and angle_scale must be > 0, got {self.temperature}, {self.angle_scale}")
+        if self.action_selection not in ("sample", "mode"):
+            raise ValueError(f"action_selection: expected 'sample' or 'mode', got {self.action_selection!r}")
+        if not self.aug_rotation_std_deg >= 0:
+            raise ValueError(f"aug_rotation_std_deg: expected a standard deviation >= 0, got {self.aug_rotation_std_deg}")
+
+    # ---- derived -------------------------------------------------------------------
+
+    @property
+    def image_shape(self) -> tuple[int, int]:
+        """(H, W) = (rows along y, cols along x) of the maps."""
+        b = self.bounds
+        return round((b[3] - b[2]) / self.pixel_size), round((b[1] - b[0]) / self.pixel_size)
+
+    @property
+    def targets(self) -> tuple[str, ...]:
+        """The regressed values (``state_labels.action_targets`` names), in output order."""
+        if self.regress_z:
+            return ("pick_x", "pick_y", "pick_z", "place_x", "place_y", "place_z", "yaw")
+        return ("pick_x", "pick_y", "place_x", "place_y", "yaw")
+
+    @property
+    def aug_rotation_std(self) -> float:
+        return math.radians(self.aug_rotation_std_deg)
+
+    # ---- PreTrainedConfig contract ---------------------------------------------------
+
+    # observation/action/reward delta indices, optimizer and scheduler presets: SingleStepAdamPolicyConfig
+
+    def validate_features(self) -> None:
+        """Check the two maps and the action; raise naming the feature and the shape expected.
+        Empty feature dicts (a config built by hand) get the defaults."""
+        h, w = self.image_shape
+        if not self.input_features:
+            self.input_features = {
+                self.color_key: PolicyFeature(type=FeatureType.VISUAL, shape=(3, h, w)),
+                self.height_key: PolicyFeature(type=FeatureType.VISUAL, shape=(1, h, w)),
+            }
+        if not self.output_features:
+            self.output_features = {FEATURE_ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(ACTION_DIM,))}
+        feats = self.input_features
+        for key, what, shapes in ((self.color_key, "top-down colour map", ((3, h, w),)),
+                                  (self.height_key, "top-down height map", ((1, h, w), (h, w)))):
+            if key not in feats:
+                raise ValueError(f"conv_mlp: missing input feature '{key}' ({what}, {shapes[0]}); got {sorted(feats)}")
+            shape = tuple(feats[key].shape)
+            if shape not in shapes:
+                raise ValueError(f"conv_mlp: feature '{key}' has shape {shape}; expected "
+                                 f"{' or '.join(map(str, shapes))} (a {h}x{w} map at {self.pixel_size} m/px)")
+        if FEATURE_ACTION not in self.output_features:
+            raise ValueError(f"conv_mlp: missing output feature '{FEATURE_ACTION}'; got {sorted(self.output_features)}")
+        shape = tuple(self.output_features[FEATURE_ACTION].shape)
+        if shape != (ACTION_DIM,):
+            raise ValueError(f"conv_mlp: feature '{FEATURE_ACTION}' has shape {shape}; expected ({ACTION_DIM},) "
+                             "(pick xyz + quat xyzw, place xyz + quat xyzw)")
