@@ -114,6 +114,7 @@ def _make_env(cfg: dict):
         heightmap_source=cfg["heightmap_source"],
         include_cameras=cfg["include_cameras"],
         split=cfg["split"],
+        oracle=cfg.get("oracle", "stochastic"),
     )
 
 
@@ -210,6 +211,9 @@ class RecordConfig:
     #: Also store ``observation.environment_state`` (the env's ground-truth state, the GT-State
     #: baselines' input).
     include_state: bool = False
+    #: The demonstrator: ``stochastic`` (the paper's) or ``deterministic`` (pick fixed relative to
+    #: the object, place relative to its target; the paper's 2DoF block-insertion table).
+    oracle: str = "stochastic"
 
     # -- simulation -----------------------------------------------------------------------
     #: Simulator processes; the dataset does not depend on it.
@@ -243,6 +247,10 @@ class RecordConfig:
             raise RecordingRefused(
                 f"heightmap_source (--heightmap-source) must be one of {HEIGHTMAP_SOURCES}, got {self.heightmap_source!r}"
             )
+        from lerobot_transporter.envs.tasks.base import ORACLES
+
+        if self.oracle not in ORACLES:
+            raise RecordingRefused(f"oracle (--oracle) must be one of {ORACLES}, got {self.oracle!r}")
         i_shard, n_shards = self.shard
         if not (n_shards >= 1 and 0 <= i_shard < n_shards):
             raise RecordingRefused(f"shard (--shard) must be i/n with 0 <= i < n, got {i_shard}/{n_shards}")
@@ -268,6 +276,7 @@ class RecordConfig:
             "keep_failures": bool(self.keep_failures),
             "source": "oracle",
             **({"include_state": True} if self.include_state else {}),
+            **({"oracle": self.oracle} if self.oracle != "stochastic" else {}),
         }
 
     def env_config(self) -> dict:
@@ -275,6 +284,7 @@ class RecordConfig:
         return {
             "task": self.task,
             "include_state": bool(self.include_state),
+            "oracle": self.oracle,
             "heightmap_source": self.heightmap_source,
             "include_cameras": bool(self.include_cameras),
             "split": self.split,

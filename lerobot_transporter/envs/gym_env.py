@@ -65,6 +65,9 @@ class RavensEnv(gym.Env):
             (``schema`` "Environment state"; the GT-State baselines' input).
         camera_noise: Gaussian noise on camera colour (sigma 3) and depth (sigma 3 mm).
         split: object split for tasks that have one (``train``/``val``/``test``).
+        oracle: the demonstrator behind ``oracle_action()``: ``"stochastic"`` (the paper's: the
+            pick pixel uniform over the object's visible mask) or ``"deterministic"`` (the
+            visible pixel nearest the object's origin: pick fixed relative to the object).
         hz: simulation rate (Hz).
         render_view: what ``render()`` shows: ``"topdown"`` (the colour map, one frame per
             step) or a Ravens camera (``"front"``, ``"left"``, ``"right"``, 640x480), recorded
@@ -88,6 +91,7 @@ class RavensEnv(gym.Env):
         render_view: str = "topdown",
         render_fps: int = VIDEO_FPS,
         include_state: bool = False,
+        oracle: str = "stochastic",
         *,
         mode: str | None = None,
     ):
@@ -105,7 +109,7 @@ class RavensEnv(gym.Env):
         self.include_cameras = bool(include_cameras)
         self.include_state = bool(include_state)
         self.camera_noise = bool(camera_noise)
-        self.ravens_task = task_cls(split=split)
+        self.ravens_task = task_cls(split=split, oracle=oracle)
         #: Task name and language goal as plain strings (LeRobot reads both).
         self.task = task
         self.task_description = self.ravens_task.description

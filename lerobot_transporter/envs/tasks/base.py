@@ -12,6 +12,10 @@ base supplies what every Ravens task shares, as in the original Ravens:
 * **Oracle**: farthest object first; pick pixel sampled uniformly over the object's visible
   mask (top-down orthographic view); pick pose = that pixel's top-surface point with the
   identity quaternion; place pose = target pose composed with the object-to-pick offset.
+  ``oracle="deterministic"`` picks instead the visible pixel nearest the object's origin, so
+  the pick is fixed relative to the object and the place relative to the target (the paper's
+  deterministic demonstrations, its 2DoF block-insertion table); the default ``"stochastic"``
+  is the paper's usual oracle.
 
 This module imports neither pybullet nor torch: tasks talk to the simulator through the
 env's ``world`` (bodies and poses) and ``render_oracle()`` (top-down maps).
@@ -28,6 +32,10 @@ import numpy as np
 
 from ... import geometry as g
 from ...schema import PIXEL_SIZE, SPLITS, Pose, encode_action
+
+#: The demonstrators: ``stochastic`` (pick pixel uniform over the visible mask, the paper's) and
+#: ``deterministic`` (the visible pixel nearest the object's origin).
+ORACLES = ("stochastic", "deterministic")
 
 
 def resolve_split(split: str, mode: str | None, default: str, where: str, alias: str = "mode") -> str:
@@ -130,12 +138,16 @@ class Task:
     #: Largest number of task bodies in any episode (ground-truth state padding).
     max_objects: int = 8
 
-    def __init__(self, split: str = "train", *, mode: str | None = None):
+    def __init__(self, split: str = "train", *, mode: str | None = None, oracle: str = "stochastic"):
         split = resolve_split(split, mode, "train", type(self).__name__)
         if split not in SPLITS:
             raise ValueError(f"split: expected 'train', 'val' or 'test', got {split!r}")
+        if oracle not in ORACLES:
+            raise ValueError(f"oracle: expected one of {ORACLES}, got {oracle!r}")
         #: The object split (``schema.SPLITS``).
         self.split = split
+        #: The demonstrator (``ORACLES``).
+        self.oracle_kind = oracle
         self.goals: list[Goal] = []
         self.progress = 0.0
         self._rewards = 0.0
@@ -289,14 +301,26 @@ class Task:
                 break
         if pick_i is None:
             return None
-        mask = np.flatnonzero(seg == goal.objects[pick_i][0])
-        row, col = np.unravel_index(int(env.oracle_rng.choice(mask)), seg.shape)
+        row, col = self.pick_pixel(env, goal.objects[pick_i][0], seg)
         pick_pos = g.pix_to_xyz((row, col), height, TASK_BOUNDS)
         pick_pose = (pick_pos, np.array([0.0, 0.0, 0.0, 1.0]))
         place_pose = self.place_pose_for(env, goal.objects[pick_i][0], pick_pose, goal.targets[nearest[pick_i]])
         if not goal.rotations:
             place_pose = (place_pose[0], np.array([0.0, 0.0, 0.0, 1.0]))
         return Pose(*pick_pose), Pose(*place_pose)
+
+    def pick_pixel(self, env, body: int, seg: np.ndarray) -> tuple[int, int]:
+        """The oracle's pick pixel (row, col) on ``body``'s visible mask in ``seg``: uniform
+        (``env.oracle_rng``) for the stochastic oracle; the mask pixel nearest the body's
+        origin for the deterministic one (ties: the first in row-major order)."""
+        mask = np.flatnonzero(seg == body)
+        if self.oracle_kind == "deterministic":
+            origin = np.asarray(g.xyz_to_pix(env.world.get_pose(body)[0], TASK_BOUNDS, clip=False), dtype=np.float64)
+            rows, cols = np.unravel_index(mask, seg.shape)
+            k = int(np.argmin((rows - origin[0]) ** 2 + (cols - origin[1]) ** 2))
+            return int(rows[k]), int(cols[k])
+        row, col = np.unravel_index(int(env.oracle_rng.choice(mask)), seg.shape)
+        return int(row), int(col)
 
     def place_pose_for(self, env, body: int, pick_pose, target_pose):
         """Place pose = target pose composed with the object-to-pick offset."""

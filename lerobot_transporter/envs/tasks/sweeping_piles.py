@@ -229,7 +229,7 @@ class SweepingPiles(Task):
                 break
         else:
             return None
-        row, col = np.unravel_index(int(env.oracle_rng.choice(mask)), seg.shape)
+        row, col = self.pick_pixel(env, body, seg)
         start = g.pix_to_xyz((row, col), height, TASK_BOUNDS)
         end = None
         if self.adaptive:
