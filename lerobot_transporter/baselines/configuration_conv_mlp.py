@@ -21,10 +21,10 @@ import math
 from dataclasses import dataclass, field
 
 from lerobot.configs.policies import PreTrainedConfig
-from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
+from lerobot.configs.types import NormalizationMode
 
+from ..policy.map_inputs import MapPolicyConfig
 from ..policy.optim import SingleStepAdamPolicyConfig
-from ..schema import ACTION_DIM, FEATURE_ACTION
 
 COLOR_KEY = "observation.images.color"
 HEIGHT_KEY = "observation.heightmap"
@@ -32,7 +32,7 @@ HEIGHT_KEY = "observation.heightmap"
 
 @PreTrainedConfig.register_subclass("conv_mlp")
 @dataclass
-class ConvMlpConfig(SingleStepAdamPolicyConfig, PreTrainedConfig):
+class ConvMlpConfig(SingleStepAdamPolicyConfig, MapPolicyConfig, PreTrainedConfig):
     """Fields (units in brackets).
 
     Inputs (the Transporter's: ``TransporterConfig``)
@@ -137,12 +137,6 @@ class ConvMlpConfig(SingleStepAdamPolicyConfig, PreTrainedConfig):
     # ---- derived -------------------------------------------------------------------
 
     @property
-    def image_shape(self) -> tuple[int, int]:
-        """(H, W) = (rows along y, cols along x) of the maps."""
-        b = self.bounds
-        return round((b[3] - b[2]) / self.pixel_size), round((b[1] - b[0]) / self.pixel_size)
-
-    @property
     def targets(self) -> tuple[str, ...]:
         """The regressed values (``state_labels.action_targets`` names), in output order."""
         if self.regress_z:
@@ -155,31 +149,5 @@ class ConvMlpConfig(SingleStepAdamPolicyConfig, PreTrainedConfig):
 
     # ---- PreTrainedConfig contract ---------------------------------------------------
 
-    # observation/action/reward delta indices, optimizer and scheduler presets: SingleStepAdamPolicyConfig
-
-    def validate_features(self) -> None:
-        """Check the two maps and the action; raise naming the feature and the shape expected.
-        Empty feature dicts (a config built by hand) get the defaults."""
-        h, w = self.image_shape
-        if not self.input_features:
-            self.input_features = {
-                self.color_key: PolicyFeature(type=FeatureType.VISUAL, shape=(3, h, w)),
-                self.height_key: PolicyFeature(type=FeatureType.VISUAL, shape=(1, h, w)),
-            }
-        if not self.output_features:
-            self.output_features = {FEATURE_ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(ACTION_DIM,))}
-        feats = self.input_features
-        for key, what, shapes in ((self.color_key, "top-down colour map", ((3, h, w),)),
-                                  (self.height_key, "top-down height map", ((1, h, w), (h, w)))):
-            if key not in feats:
-                raise ValueError(f"conv_mlp: missing input feature '{key}' ({what}, {shapes[0]}); got {sorted(feats)}")
-            shape = tuple(feats[key].shape)
-            if shape not in shapes:
-                raise ValueError(f"conv_mlp: feature '{key}' has shape {shape}; expected "
-                                 f"{' or '.join(map(str, shapes))} (a {h}x{w} map at {self.pixel_size} m/px)")
-        if FEATURE_ACTION not in self.output_features:
-            raise ValueError(f"conv_mlp: missing output feature '{FEATURE_ACTION}'; got {sorted(self.output_features)}")
-        shape = tuple(self.output_features[FEATURE_ACTION].shape)
-        if shape != (ACTION_DIM,):
-            raise ValueError(f"conv_mlp: feature '{FEATURE_ACTION}' has shape {shape}; expected ({ACTION_DIM},) "
-                             "(pick xyz + quat xyzw, place xyz + quat xyzw)")
+    # delta indices, optimizer and scheduler presets: SingleStepAdamPolicyConfig; image_shape and
+    # validate_features (the maps and the action): MapPolicyConfig

@@ -21,16 +21,16 @@ import math
 from dataclasses import dataclass, field
 
 from lerobot.configs.policies import PreTrainedConfig
-from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
+from lerobot.configs.types import NormalizationMode
 
+from ..policy.map_inputs import MapPolicyConfig
 from ..policy.optim import SingleStepAdamPolicyConfig
-from ..schema import ACTION_DIM, FEATURE_ACTION
 from .configuration_conv_mlp import COLOR_KEY, HEIGHT_KEY
 
 
 @PreTrainedConfig.register_subclass("form2fit")
 @dataclass
-class Form2FitConfig(SingleStepAdamPolicyConfig, PreTrainedConfig):
+class Form2FitConfig(SingleStepAdamPolicyConfig, MapPolicyConfig, PreTrainedConfig):
     """Fields (units in brackets).
 
     Inputs (the Transporter's: ``TransporterConfig``)
@@ -118,45 +118,10 @@ class Form2FitConfig(SingleStepAdamPolicyConfig, PreTrainedConfig):
     # ---- derived -------------------------------------------------------------------
 
     @property
-    def image_shape(self) -> tuple[int, int]:
-        b = self.bounds
-        return round((b[3] - b[2]) / self.pixel_size), round((b[1] - b[0]) / self.pixel_size)
-
-    @property
-    def bounds_array(self) -> list[list[float]]:
-        b = self.bounds
-        return [[b[0], b[1]], [b[2], b[3]], [b[4], b[5]]]
-
-    @property
     def aug_rotation_std(self) -> float:
         return math.radians(self.aug_rotation_std_deg)
 
     # ---- PreTrainedConfig contract ---------------------------------------------------
 
-    # observation/action/reward delta indices, optimizer and scheduler presets: SingleStepAdamPolicyConfig
-
-    def validate_features(self) -> None:
-        """Check the two maps and the action; raise naming the feature and the shape expected."""
-        h, w = self.image_shape
-        if not self.input_features:
-            self.input_features = {
-                self.color_key: PolicyFeature(type=FeatureType.VISUAL, shape=(3, h, w)),
-                self.height_key: PolicyFeature(type=FeatureType.VISUAL, shape=(1, h, w)),
-            }
-        if not self.output_features:
-            self.output_features = {FEATURE_ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(ACTION_DIM,))}
-        feats = self.input_features
-        for key, what, shapes in ((self.color_key, "top-down colour map", ((3, h, w),)),
-                                  (self.height_key, "top-down height map", ((1, h, w), (h, w)))):
-            if key not in feats:
-                raise ValueError(f"form2fit: missing input feature '{key}' ({what}, {shapes[0]}); got {sorted(feats)}")
-            shape = tuple(feats[key].shape)
-            if shape not in shapes:
-                raise ValueError(f"form2fit: feature '{key}' has shape {shape}; expected "
-                                 f"{' or '.join(map(str, shapes))} (a {h}x{w} map at {self.pixel_size} m/px)")
-        if FEATURE_ACTION not in self.output_features:
-            raise ValueError(f"form2fit: missing output feature '{FEATURE_ACTION}'; got {sorted(self.output_features)}")
-        shape = tuple(self.output_features[FEATURE_ACTION].shape)
-        if shape != (ACTION_DIM,):
-            raise ValueError(f"form2fit: feature '{FEATURE_ACTION}' has shape {shape}; expected ({ACTION_DIM},) "
-                             "(pick xyz + quat xyzw, place xyz + quat xyzw)")
+    # delta indices, optimizer and scheduler presets: SingleStepAdamPolicyConfig; image_shape,
+    # bounds_array and validate_features (the maps and the action): MapPolicyConfig

@@ -25,6 +25,7 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from torch import Tensor, nn
 
 from ..policy.augmentation import sample_perturbation, transform_yaw, warp_nearest
+from ..policy.map_inputs import executed_frames, maps_from_batch
 from ..policy.preprocessing import COLOR_MEAN, COLOR_STD
 from ..schema import ACTION_DIM, FEATURE_ACTION
 from . import state_labels as sl
@@ -97,42 +98,10 @@ class ConvMlpPolicy(PreTrainedPolicy):
         return self.net.rgb[0].weight.device
 
     def inputs(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
-        """Batch -> colour (B, 3, H, W) float32 in [0, 1] and height (B, 1, H, W) float32 [m];
-        raises naming the feature and the shape expected."""
-        cfg = self.config
-        h, w = cfg.image_shape
-        for key in (cfg.color_key, cfg.height_key):
-            if key not in batch:
-                raise KeyError(f"conv_mlp: the batch has no '{key}' (keys: {sorted(batch)})")
-        color = torch.as_tensor(batch[cfg.color_key])
-        color = color.float() / 255.0 if color.dtype == torch.uint8 else color.float()
-        if color.ndim == 3:
-            color = color.unsqueeze(0)
-        if color.shape[1:] != (3, h, w):
-            raise ValueError(f"conv_mlp: '{cfg.color_key}' has shape {tuple(color.shape)}; expected (B, 3, {h}, {w})")
-        height = torch.as_tensor(batch[cfg.height_key]).float()
-        if height.ndim == 2:
-            height = height.unsqueeze(0)
-        if height.ndim == 3:
-            height = height.unsqueeze(1)
-        if height.shape[1:] != (1, h, w):
-            raise ValueError(f"conv_mlp: '{cfg.height_key}' has shape {tuple(height.shape)}; expected "
-                             f"(B, 1, {h}, {w}) or (B, {h}, {w})")
-        if cfg.height_unit == "mm":
-            height = height / 1000.0
-        dev = self._device()
-        return color.to(dev), height.to(dev)
-
-    def _action_frames(self, batch: dict[str, Tensor], batch_size: int) -> Tensor:
-        """Bool (B,): True for frames whose action was executed, False for final observations."""
-        dev = self._device()
-        done = batch.get(self.config.done_key) if self.config.done_key else None
-        if done is None:
-            return torch.ones(batch_size, dtype=torch.bool, device=dev)
-        done = torch.as_tensor(done).reshape(-1).to(device=dev, dtype=torch.bool)
-        if done.numel() == 1 and batch_size != 1:
-            done = done.expand(batch_size)
-        return ~done
+        """Batch -> colour (B, 3, H, W) float32 in [0, 1] and height (B, 1, H, W) float32 [m]
+        (``map_inputs.maps_from_batch``)."""
+        color, height = maps_from_batch(self.config, batch, self._device())
+        return color, height.unsqueeze(1)
 
     # ---- augmentation --------------------------------------------------------------------
 
@@ -174,7 +143,7 @@ class ConvMlpPolicy(PreTrainedPolicy):
             raise ValueError(f"conv_mlp: '{FEATURE_ACTION}' has shape {tuple(action.shape)}; expected "
                              f"({B}, {ACTION_DIM}) (pick xyz + quat xyzw, place xyz + quat xyzw)")
         action = action.reshape(B, ACTION_DIM)
-        keep = self._action_frames(batch, B)
+        keep = executed_frames(batch, cfg.done_key, B, self._device())
         n_keep = int(keep.sum())
         if n_keep == 0:
             zero = sum(p.sum() for p in self.parameters()) * 0.0

@@ -29,6 +29,7 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from torch import Tensor
 
 from ..policy.augmentation import perturb
+from ..policy.map_inputs import executed_frames, maps_from_batch
 from ..policy.networks import Attention, ResNet43_8s, scaled_widths
 from ..policy.preprocessing import pad_and_normalize
 from ..policy.se2_labels import action_to_labels, labels_to_action
@@ -110,41 +111,9 @@ class Form2FitPolicy(PreTrainedPolicy):
 
     def inputs(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
         """Batch -> raw input (B, 6, H, W) float32 (RGB in [0, 1], height in metres x 3) and the
-        height map (B, H, W) [m]; raises naming the feature and the shape expected."""
-        cfg = self.config
-        h, w = cfg.image_shape
-        for key in (cfg.color_key, cfg.height_key):
-            if key not in batch:
-                raise KeyError(f"form2fit: the batch has no '{key}' (keys: {sorted(batch)})")
-        color = torch.as_tensor(batch[cfg.color_key])
-        color = color.float() / 255.0 if color.dtype == torch.uint8 else color.float()
-        if color.ndim == 3:
-            color = color.unsqueeze(0)
-        if color.shape[1:] != (3, h, w):
-            raise ValueError(f"form2fit: '{cfg.color_key}' has shape {tuple(color.shape)}; expected (B, 3, {h}, {w})")
-        height = torch.as_tensor(batch[cfg.height_key]).float()
-        if height.ndim == 4 and height.shape[1] == 1:
-            height = height[:, 0]
-        elif height.ndim == 2:
-            height = height.unsqueeze(0)
-        if height.shape[1:] != (h, w):
-            raise ValueError(f"form2fit: '{cfg.height_key}' has shape {tuple(height.shape)}; expected "
-                             f"(B, 1, {h}, {w}) or (B, {h}, {w})")
-        if cfg.height_unit == "mm":
-            height = height / 1000.0
-        dev = self._device()
-        color, height = color.to(dev), height.to(dev)
+        height map (B, H, W) [m] (``map_inputs.maps_from_batch``)."""
+        color, height = maps_from_batch(self.config, batch, self._device())
         return torch.cat([color, height.unsqueeze(1).expand(-1, 3, -1, -1)], dim=1), height
-
-    def _action_frames(self, batch: dict[str, Tensor], batch_size: int) -> Tensor:
-        dev = self._device()
-        done = batch.get(self.config.done_key) if self.config.done_key else None
-        if done is None:
-            return torch.ones(batch_size, dtype=torch.bool, device=dev)
-        done = torch.as_tensor(done).reshape(-1).to(device=dev, dtype=torch.bool)
-        if done.numel() == 1 and batch_size != 1:
-            done = done.expand(batch_size)
-        return ~done
 
     # ---- the matching FCN ------------------------------------------------------------------
 
@@ -198,7 +167,7 @@ class Form2FitPolicy(PreTrainedPolicy):
         h, w = cfg.image_shape
         p0, p1, rot = action_to_labels(action.reshape(B, ACTION_DIM).detach().cpu(), cfg.bounds_array, cfg.pixel_size,
                                        (h, w), cfg.n_rotations)
-        keep = self._action_frames(batch, B)
+        keep = executed_frames(batch, cfg.done_key, B, raw.device)
         n_keep = int(keep.sum())
         names = ("loss_pick", "loss_place", "loss_match")
         if n_keep == 0:

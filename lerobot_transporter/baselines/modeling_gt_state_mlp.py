@@ -18,6 +18,7 @@ import torch
 from lerobot.policies.pretrained import PreTrainedPolicy
 from torch import Tensor, nn
 
+from ..policy.map_inputs import executed_frames
 from ..schema import ACTION_DIM, FEATURE_ACTION
 from . import state_labels as sl
 from .configuration_gt_state_mlp import MISSING_STATE_HINT, GtStateMlpConfig
@@ -89,17 +90,6 @@ class GtStateMlpPolicy(PreTrainedPolicy):
         cfg = self.config
         return sl.object_features(split, cfg.pose_features, cfg.angle_scale, cfg.sizes_used, cfg.colors_used)
 
-    def _action_frames(self, batch: dict[str, Tensor], batch_size: int) -> Tensor:
-        """Bool (B,): True for frames whose action was executed, False for final observations."""
-        dev = self._device()
-        done = batch.get(self.config.done_key) if self.config.done_key else None
-        if done is None:
-            return torch.ones(batch_size, dtype=torch.bool, device=dev)
-        done = torch.as_tensor(done).reshape(-1).to(device=dev, dtype=torch.bool)
-        if done.numel() == 1 and batch_size != 1:
-            done = done.expand(batch_size)
-        return ~done
-
     # ---- training ------------------------------------------------------------------------
 
     def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
@@ -115,7 +105,7 @@ class GtStateMlpPolicy(PreTrainedPolicy):
             raise ValueError(f"gt_state_mlp: '{FEATURE_ACTION}' has shape {tuple(action.shape)}; expected "
                              f"({B}, {ACTION_DIM}) (pick xyz + quat xyzw, place xyz + quat xyzw)")
         action = action.reshape(B, ACTION_DIM)
-        keep = self._action_frames(batch, B)
+        keep = executed_frames(batch, cfg.done_key, B, self._device())
         n_keep = int(keep.sum())
         names = [f"loss_step{i + 1}" for i in range(len(self.nets))]
         if n_keep == 0:

@@ -33,6 +33,7 @@ from torch import Tensor
 
 from .augmentation import image_transform_matrix, perturb, transform_pixels, transform_yaw, warp_nearest
 from .configuration_transporter import ACTION_DIM, ACTION_KEY, TransporterConfig
+from .map_inputs import executed_frames
 from .networks import SE3_DOFS, Attention, ResNet43_8s, Transport, TransportSE3, scaled_widths
 from .precision import fcn_dtype, guard_ambient_autocast
 from .se2_labels import action_to_labels, labels_to_action
@@ -237,7 +238,7 @@ class TransporterPolicy(PreTrainedPolicy):
         # Frames flagged ``next.done`` are an episode's final observation: no action was
         # taken from them (Ravens never trains on them), so they are left out of the loss
         # and of the computation.
-        keep = self._action_frames(batch, raw.shape[0], raw.device)
+        keep = executed_frames(batch, self.config.done_key, raw.shape[0], raw.device)
         n_keep = int(keep.sum())
         if n_keep == 0:
             zero = sum(p.sum() for p in self.parameters()) * 0.0
@@ -267,7 +268,7 @@ class TransporterPolicy(PreTrainedPolicy):
         raw, _ = self.inputs(batch)
         B = raw.shape[0]
         p0, p1, _ = self.labels(batch[ACTION_KEY], B)
-        keep = self._action_frames(batch, B, raw.device)
+        keep = executed_frames(batch, self.config.done_key, B, raw.device)
         n_keep = int(keep.sum())
         names = ("pick", "place", *SE3_DOFS)
         if n_keep == 0:
@@ -293,17 +294,6 @@ class TransporterPolicy(PreTrainedPolicy):
             out[keep] = per_sample
             return out, info
         return per_sample.mean(), info
-
-    def _action_frames(self, batch: dict[str, Tensor], batch_size: int, device) -> Tensor:
-        """Bool (B,): True for frames whose action was executed, False for final observations."""
-        done = batch.get(self.config.done_key) if self.config.done_key else None
-        if done is None:
-            return torch.ones(batch_size, dtype=torch.bool, device=device)
-        # LeRobot's batch<->transition round trip turns a missing next.done into a plain False
-        done = torch.as_tensor(done).reshape(-1).to(device=device, dtype=torch.bool)
-        if done.numel() == 1 and batch_size != 1:
-            done = done.expand(batch_size)
-        return ~done
 
     def augment(self, raw: Tensor, p0: Tensor, p1: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """Random SE(2) transform of images and label pixels (torch's global RNG)."""

@@ -1,0 +1,102 @@
+"""The top-down map inputs shared by the image policies here (ConvMLP, Form2Fit): the feature
+checks of their configs and the batch decoding of their models, in one place.
+
+The maps are the Transporter's (``TransporterConfig``): ``observation.images.color`` (3, H, W) in
+[0, 1] (or uint8) and ``observation.heightmap`` (1, H, W) or (H, W) in ``height_unit``, with
+(H, W) = (rows along y, cols along x) fixed by ``bounds`` and ``pixel_size``. Imports no
+simulator.
+"""
+
+from __future__ import annotations
+
+import torch
+from lerobot.configs.types import FeatureType, PolicyFeature
+from torch import Tensor
+
+from ..schema import ACTION_DIM, FEATURE_ACTION
+
+
+class MapPolicyConfig:
+    """Mixin for a policy config with the fields ``color_key``, ``height_key``, ``bounds`` and
+    ``pixel_size``: the map shape and LeRobot's ``validate_features`` (errors name the policy
+    type, the feature and the shape expected). Place it before ``PreTrainedConfig`` in the bases."""
+
+    @property
+    def image_shape(self) -> tuple[int, int]:
+        """(H, W) = (rows along y, cols along x) of the maps."""
+        b = self.bounds
+        return round((b[3] - b[2]) / self.pixel_size), round((b[1] - b[0]) / self.pixel_size)
+
+    @property
+    def bounds_array(self) -> list[list[float]]:
+        """``bounds`` as [[x_min, x_max], [y_min, y_max], [z_min, z_max]] (schema.BOUNDS layout)."""
+        b = self.bounds
+        return [[b[0], b[1]], [b[2], b[3]], [b[4], b[5]]]
+
+    def validate_features(self) -> None:
+        """Check the two maps and the action; empty feature dicts (a config built by hand) get the
+        defaults."""
+        who = self.type
+        h, w = self.image_shape
+        if not self.input_features:
+            self.input_features = {
+                self.color_key: PolicyFeature(type=FeatureType.VISUAL, shape=(3, h, w)),
+                self.height_key: PolicyFeature(type=FeatureType.VISUAL, shape=(1, h, w)),
+            }
+        if not self.output_features:
+            self.output_features = {FEATURE_ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(ACTION_DIM,))}
+        feats = self.input_features
+        for key, what, shapes in ((self.color_key, "top-down colour map", ((3, h, w),)),
+                                  (self.height_key, "top-down height map", ((1, h, w), (h, w)))):
+            if key not in feats:
+                raise ValueError(f"{who}: missing input feature '{key}' ({what}, {shapes[0]}); got {sorted(feats)}")
+            shape = tuple(feats[key].shape)
+            if shape not in shapes:
+                raise ValueError(f"{who}: feature '{key}' has shape {shape}; expected "
+                                 f"{' or '.join(map(str, shapes))} (a {h}x{w} map at {self.pixel_size} m/px)")
+        if FEATURE_ACTION not in self.output_features:
+            raise ValueError(f"{who}: missing output feature '{FEATURE_ACTION}'; got {sorted(self.output_features)}")
+        shape = tuple(self.output_features[FEATURE_ACTION].shape)
+        if shape != (ACTION_DIM,):
+            raise ValueError(f"{who}: feature '{FEATURE_ACTION}' has shape {shape}; expected ({ACTION_DIM},) "
+                             "(pick xyz + quat xyzw, place xyz + quat xyzw)")
+
+
+def maps_from_batch(config, batch: dict[str, Tensor], device) -> tuple[Tensor, Tensor]:
+    """Batch -> colour (B, 3, H, W) float32 in [0, 1] and height (B, H, W) float32 [m] on
+    ``device``, for a ``MapPolicyConfig``; raises naming the feature and the shape expected."""
+    who = config.type
+    h, w = config.image_shape
+    for key in (config.color_key, config.height_key):
+        if key not in batch:
+            raise KeyError(f"{who}: the batch has no '{key}' (keys: {sorted(batch)})")
+    color = torch.as_tensor(batch[config.color_key])
+    color = color.float() / 255.0 if color.dtype == torch.uint8 else color.float()
+    if color.ndim == 3:
+        color = color.unsqueeze(0)
+    if color.shape[1:] != (3, h, w):
+        raise ValueError(f"{who}: '{config.color_key}' has shape {tuple(color.shape)}; expected (B, 3, {h}, {w})")
+    height = torch.as_tensor(batch[config.height_key]).float()
+    if height.ndim == 4 and height.shape[1] == 1:
+        height = height[:, 0]
+    elif height.ndim == 2:
+        height = height.unsqueeze(0)
+    if height.shape[1:] != (h, w):
+        raise ValueError(f"{who}: '{config.height_key}' has shape {tuple(height.shape)}; expected "
+                         f"(B, 1, {h}, {w}) or (B, {h}, {w})")
+    if config.height_unit == "mm":
+        height = height / 1000.0
+    return color.to(device), height.to(device)
+
+
+def executed_frames(batch: dict[str, Tensor], done_key: str, batch_size: int, device) -> Tensor:
+    """Bool (B,): True for frames whose action was executed, False for an episode's final
+    observation (flagged ``done_key``; no action was taken from it). ``done_key`` "": all True."""
+    done = batch.get(done_key) if done_key else None
+    if done is None:
+        return torch.ones(batch_size, dtype=torch.bool, device=device)
+    # LeRobot's batch<->transition round trip turns a missing next.done into a plain False
+    done = torch.as_tensor(done).reshape(-1).to(device=device, dtype=torch.bool)
+    if done.numel() == 1 and batch_size != 1:
+        done = done.expand(batch_size)
+    return ~done
