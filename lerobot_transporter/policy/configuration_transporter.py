@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
 
+from .map_inputs import MapPolicyConfig
 from .optim import SingleStepAdamPolicyConfig
 
 ACTION_KEY = "action"
@@ -22,7 +23,7 @@ ACTION_DIM = 14
 
 @PreTrainedConfig.register_subclass("transporter")
 @dataclass
-class TransporterConfig(SingleStepAdamPolicyConfig, PreTrainedConfig):
+class TransporterConfig(SingleStepAdamPolicyConfig, MapPolicyConfig, PreTrainedConfig):
     """Fields (units in brackets).
 
     Inputs
@@ -279,17 +280,7 @@ class TransporterConfig(SingleStepAdamPolicyConfig, PreTrainedConfig):
 
     # ---- derived -------------------------------------------------------------------
 
-    @property
-    def image_shape(self) -> tuple[int, int]:
-        """(H, W) = (rows along y, cols along x) of the height map, pixels."""
-        b = self.bounds
-        return round((b[3] - b[2]) / self.pixel_size), round((b[1] - b[0]) / self.pixel_size)
-
-    @property
-    def bounds_array(self) -> list[list[float]]:
-        """``bounds`` as [[x_min, x_max], [y_min, y_max], [z_min, z_max]] (schema.BOUNDS layout)."""
-        b = self.bounds
-        return [[b[0], b[1]], [b[2], b[3]], [b[4], b[5]]]
+    # image_shape, bounds_array: MapPolicyConfig (validate_features is this policy's own, below)
 
     def default_features(self) -> tuple[dict[str, PolicyFeature], dict[str, PolicyFeature]]:
         """(input_features, output_features) of a Ravens dataset for this config."""
