@@ -318,7 +318,7 @@ def failure_paragraph(row: dict, analysis: dict) -> str:
     stall = next(((k, c) for k, c in sorted(s["by_step"].items(), key=lambda kv: int(kv[0]))
                   if 2 * (sum(c.values()) - c["rewarded"]) > sum(c.values())), None)
     f = s["first_action"]
-    text = (f"**{row['task']}, {row['demos']} demos (seed {row['seed']}):** {100 * row['test']:.1f} against the "
+    text = (f"**{row['task']}, {row['demos']} demo{'s' * (row['demos'] != 1)} (seed {row['seed']}):** {100 * row['test']:.1f} against the "
             f"paper's {published('TN', row['task'], row['demos']):g}. On {s['episodes']} test episodes "
             f"(seeds 1000+; score {100 * s['mean_total_reward']:.1f}, {s['completed']} completed) the policy took "
             f"{steps} steps: {share['rewarded']:.0f}% earned reward, {share['pick missed']:.0f}% picked where no "
@@ -344,7 +344,7 @@ def failure_section(data: dict, recipe: str, root: Path = FAILURES) -> list[str]
         if path.is_file():
             lines += [failure_paragraph(r, json.loads(path.read_text())), ""]
         else:
-            lines += [f"**{r['task']}, {r['demos']} demos (seed {r['seed']}):** {100 * r['test']:.1f} against the "
+            lines += [f"**{r['task']}, {r['demos']} demo{'s' * (r['demos'] != 1)} (seed {r['seed']}):** {100 * r['test']:.1f} against the "
                       f"paper's {published('TN', r['task'], r['demos']):g}; not analysed yet "
                       f"(`python benchmarks/ravens_table.py analyse`).", ""]
     return lines
