@@ -63,8 +63,11 @@ def test_paper_model_losses_and_gradients_match_the_reference_forward():
     loss, _ = policy(batch)
     ref = reference_losses(policy, batch)
     assert loss.item() == pytest.approx(ref.item(), rel=1e-5)
+    # float32 FFT correlation against the direct loop: per tensor within 1e-3 of its largest
+    # gradient (the worst tensor, the key head's last conv with gradients ~1e-3, was 3.0e-4 off on
+    # an AMD EPYC with AVX-512 and under 1e-4 on an Intel Xeon); a wrong gradient is off by O(1)
     for g, r in zip(_grads(policy, loss), _grads(policy, reference_losses(policy, batch)), strict=True):
-        assert (g - r).abs().max() <= 1e-4 * r.abs().max().clamp_min(1e-8)
+        assert (g - r).abs().max() <= 1e-3 * r.abs().max().clamp_min(1e-8)
 
 
 def test_paper_model_select_action_matches_the_reference_correlation():
