@@ -129,6 +129,7 @@ def test_the_model_learns_a_fixed_batch_and_acts():
     torch.testing.assert_close(first, mode.select_action(batch))  # the mode is deterministic
 
 
+@pytest.mark.slow  # about 2-5 minutes on a 2-core machine; run with -m slow
 def test_lerobot_train_then_eval(tmp_path):
     """lerobot-train --policy.type=conv_mlp (2 steps on a 320 x 160 tiny dataset), reload, then
     lerobot-eval of the checkpoint on one block-insertion episode."""

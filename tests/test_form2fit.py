@@ -118,6 +118,7 @@ def test_the_model_learns_a_fixed_batch_and_acts():
     assert action.shape == (2, 14) and torch.isfinite(action).all()
 
 
+@pytest.mark.slow  # about 2-5 minutes on a 2-core machine; run with -m slow
 def test_lerobot_train_then_eval(tmp_path):
     """lerobot-train --policy.type=form2fit (2 steps on a 320 x 160 tiny dataset), reload, then
     lerobot-eval of the checkpoint on one block-insertion episode."""
