@@ -131,24 +131,27 @@ class Form2FitPolicy(PreTrainedPolicy):
         step = 2 * math.pi / self.config.n_rotations
         return {k: self.match(turn(x, -k * step)) for k in bins}
 
-    def descriptors_at(self, maps: dict[int, Tensor], pix: Tensor, bins: Tensor, raw_shape) -> Tensor:
-        """Descriptors (B, D) of bin ``bins[b]`` at scene pixel ``pix[b]`` (unpadded (row, col)):
-        the scene point q is at ``pivot + R(+k 360/n) (q - pivot)`` in bin k's turned frame."""
+    def descriptors_at(self, maps: dict[int, Tensor], pix: Tensor, bins: Tensor, raw_shape,
+                       samples: Tensor | None = None) -> Tensor:
+        """Descriptors (N, D) of bin ``bins[i]`` at scene pixel ``pix[i]`` (unpadded (row, col)) of
+        sample ``samples[i]`` (default: sample i): the scene point q is at
+        ``pivot + R(+k 360/n) (q - pivot)`` in bin k's turned frame. One gather for all N."""
         H, W = raw_shape
         side = max(H, W)
         pr, pc = (side - H) // 2, (side - W) // 2
         c = (side - 1) / 2.0
-        step = 2 * math.pi / self.config.n_rotations
-        out = []
-        for b in range(pix.shape[0]):
-            k = int(bins[b])
-            a = k * step
-            dr, dc = float(pix[b, 0]) + pr - c, float(pix[b, 1]) + pc - c
-            col = round(math.cos(a) * dc - math.sin(a) * dr + c)
-            row = round(math.sin(a) * dc + math.cos(a) * dr + c)
-            row, col = min(max(row, 0), side - 1), min(max(col, 0), side - 1)
-            out.append(maps[k][b, :, row, col])
-        return torch.stack(out)
+        keys = sorted(maps)
+        stacked = torch.stack([maps[k] for k in keys])  # (m, B, D, S, S)
+        slot = torch.full((self.config.n_rotations,), -1, dtype=torch.long)
+        slot[torch.tensor(keys)] = torch.arange(len(keys))
+        bins = bins.long().cpu()
+        a = bins.double() * (2 * math.pi / self.config.n_rotations)
+        dr, dc = pix[:, 0].double().cpu() + pr - c, pix[:, 1].double().cpu() + pc - c
+        col = torch.round(torch.cos(a) * dc - torch.sin(a) * dr + c).long().clamp(0, side - 1)
+        row = torch.round(torch.sin(a) * dc + torch.cos(a) * dr + c).long().clamp(0, side - 1)
+        samples = torch.arange(pix.shape[0]) if samples is None else samples.long().cpu()
+        dev = stacked.device
+        return stacked[slot[bins].to(dev), samples.to(dev), :, row.to(dev), col.to(dev)]
 
     # ---- training ------------------------------------------------------------------------
 
@@ -199,8 +202,9 @@ class Form2FitPolicy(PreTrainedPolicy):
         zeros = torch.zeros(n, dtype=torch.long)
         anchor = self.descriptors_at(maps, p0, zeros, (h, w))
         positive = self.descriptors_at(maps, p1, rot, (h, w))
-        negatives = torch.stack([self.descriptors_at(maps, neg_pix[:, j], neg_bin[:, j], (h, w))
-                                 for j in range(cfg.num_negatives)], dim=1)
+        negatives = self.descriptors_at(maps, neg_pix.reshape(-1, 2), neg_bin.reshape(-1), (h, w),
+                                        samples=torch.arange(n).repeat_interleave(cfg.num_negatives))
+        negatives = negatives.view(n, cfg.num_negatives, -1)
         loss_match = contrastive_loss(anchor, positive, negatives, cfg.margin)
         per_sample = loss_pick + loss_place + loss_match
         info = {k: float(v.detach().mean()) for k, v in zip(names, (loss_pick, loss_place, loss_match))}
@@ -228,8 +232,10 @@ class Form2FitPolicy(PreTrainedPolicy):
         p0, p1 = peak(self.pick(raw)), peak(self.place(raw))
         maps = self.descriptor_maps(raw, list(range(cfg.n_rotations)))
         anchor = self.descriptors_at(maps, p0, torch.zeros(B, dtype=torch.long), (h, w))
-        dist = torch.stack([(self.descriptors_at(maps, p1, torch.full((B,), k), (h, w)) - anchor).norm(dim=-1)
-                            for k in range(cfg.n_rotations)], dim=-1)  # (B, n)
+        k = cfg.n_rotations
+        places = self.descriptors_at(maps, p1.repeat_interleave(k, 0), torch.arange(k).repeat(B), (h, w),
+                                     samples=torch.arange(B).repeat_interleave(k))
+        dist = (places.view(B, k, -1) - anchor.unsqueeze(1)).norm(dim=-1)  # (B, n)
         return p0, p1, dist.argmin(-1).cpu()
 
     @torch.no_grad()
