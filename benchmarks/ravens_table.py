@@ -58,7 +58,8 @@ def sample_efficiency_flags(recipe: Recipe) -> list[str]:
             "--aug-rotation-std-deg", f"{recipe.aug_rotation_std_deg:g}",
             "--val-episodes", str(recipe.val_episodes), "--test-episodes", str(recipe.test_episodes),
             *(["--backbone", recipe.backbone, "--group-order", str(recipe.group_order)]
-              if recipe.backbone != "resnet" else [])]  # fmt: skip
+              if recipe.backbone != "resnet" else []),
+            *(["--tag", recipe.run_tag] if recipe.run_tag else [])]  # fmt: skip
 
 
 #: Published mean total reward x100 at 1 / 10 / 100 / 1000 demos (None: not reported).

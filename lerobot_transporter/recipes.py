@@ -31,6 +31,9 @@ class Recipe:
     # --- evaluation (lerobot-eval) ---
     val_episodes: int = 20  # validation seeds 5000+ choose the checkpoint
     test_episodes: int = 100  # test seeds 1000+ score it
+    # --- bookkeeping ---
+    run_tag: str = ""  # run-directory suffix (sample_efficiency.py --tag): recipes that differ only in
+    #                    width would otherwise share a run directory (and refuse each other's runs)
     description: str = ""
 
     def __post_init__(self):
@@ -82,6 +85,15 @@ RECIPES = {
                     "networks, 2000 steps at batch 2, Adam lr 3e-4, rotation augmentation std 180 deg, orthographic "
                     "heightmaps; checkpoints 1000 and 2000 validated on 20 episodes (seeds 5000+), the best tested "
                     "on 100 (seeds 1000+)"),
+    # cpu-v1 at 1/4 width: the multi-step recipe candidate. On towers-of-hanoi from 10 demos the
+    # 1/8-width cpu-v1 plateaued at 14.3 while 1/4 width validated 91.4 at step 2000
+    # (docs/notes/multi_step_failures.md); a step costs about 1.6x cpu-v1's, about two hours per cell.
+    "cpu-v2": Recipe(
+        name="cpu-v2", steps=2000, eval_steps=(1000, 2000), batch_size=2, width_divisor=4, lr=3e-4,
+        aug_rotation_std_deg=180.0, heightmap_source="orthographic", run_tag="w4",
+        description="cpu-v1 at 1/4 width: 1/4-width networks, 2000 steps at batch 2, Adam lr 3e-4, rotation "
+                    "augmentation std 180 deg, orthographic heightmaps; checkpoints 1000 and 2000 validated on 20 "
+                    "episodes (seeds 5000+), the best tested on 100 (seeds 1000+)"),
     # The paper's protocol (Ravens' train.py: 40k steps at batch 1, lr 1e-4, full-size networks).
     "paper": Recipe(
         name="paper", steps=40000, eval_steps=(1000, 2000, 5000, 10000, 20000, 40000), batch_size=1,

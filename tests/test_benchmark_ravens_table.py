@@ -140,3 +140,17 @@ def test_trailing_cells_get_their_failure_analysis_in_the_page(rt, tmp_path):
     assert "60% earned reward, 10% picked where no object was, 30% picked an object but earned nothing" in text
     assert "Step 2 is the first at which most episodes earned nothing (3 of the 4 that reached it)." in text
     assert "block-insertion" not in text
+
+
+def test_recipes_that_differ_in_width_train_in_their_own_run_directories(rt, tmp_path):
+    """cpu-v1 (1/8 width) and cpu-v2 (1/4 width) must not share a run directory: sample_efficiency
+    refuses a finished run with other settings, so a shared one would block the second recipe."""
+    se = load_benchmark("sample_efficiency")
+    dirs = {}
+    for name in ("cpu-v1", "cpu-v2", "cpu-v1-equi"):
+        args = se.build_parser().parse_args(["--tasks", "towers-of-hanoi", "--demos", "10", "--workdir", str(tmp_path),
+                                             *rt.sample_efficiency_flags(rt.RECIPES[name])])
+        assert args.width_divisor == rt.RECIPES[name].width_divisor
+        dirs[name] = se._run_dir(args, "towers-of-hanoi", 10)
+    assert len(set(dirs.values())) == 3
+    assert dirs["cpu-v2"].name == "n10_rot180_w4" and dirs["cpu-v1"].name == "n10_rot180"
