@@ -86,17 +86,44 @@ def summarize(episodes: list[dict]) -> dict:
     }  # fmt: skip
 
 
+def policy_action(policy, obs):
+    """The policy's action (a numpy vector in the schema's layout) on one env observation."""
+    import torch
+
+    from lerobot_transporter.viz.qmaps import observation_batch
+    from lerobot_transporter.viz.wrapper import split_observation
+
+    color, height, _, _ = split_observation(obs)
+    with torch.no_grad():
+        return policy.select_action(observation_batch(policy, color, height))[0].cpu().numpy()
+
+
+def check_args(ap: argparse.ArgumentParser, args) -> None:
+    """The checks every probe of a checkpoint shares: at least one episode, a pretrained_model dir."""
+    if args.episodes < 1:
+        ap.error(f"--episodes: expected at least 1, got {args.episodes}")
+    if not (args.checkpoint / "config.json").is_file():
+        ap.error(f"--checkpoint: {args.checkpoint} has no config.json (expected a pretrained_model directory)")
+
+
+def write_report(out: Path | None, text: str, summary: dict, episodes: list[dict]) -> None:
+    """Print the markdown report; with ``out``, write it there and every episode as JSON beside it."""
+    print(text)
+    if out:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text)
+        out.with_suffix(".json").write_text(json.dumps({"summary": summary, "episodes": episodes}, indent=1) + "\n")
+
+
 def run_episodes(args) -> list[dict]:
     import gymnasium as gym
     import numpy as np
-    import torch
 
     from lerobot_transporter.envs import gym_id
     from lerobot_transporter.envs.tasks.base import TASK_BOUNDS
     from lerobot_transporter.geometry import yaw_from_quat
     from lerobot_transporter.schema import PIXEL_SIZE, decode_action
-    from lerobot_transporter.viz.qmaps import observation_batch
-    from lerobot_transporter.viz.wrapper import load_policy, split_observation
+    from lerobot_transporter.viz.wrapper import load_policy
 
     policy = load_policy(str(args.checkpoint), device=args.device)
     env = gym.make(gym_id(args.task), heightmap_source=args.heightmap_source, split="test")
@@ -110,9 +137,7 @@ def run_episodes(args) -> list[dict]:
             done = False
             while not done:
                 u = env.unwrapped
-                color, height, _, _ = split_observation(obs)
-                with torch.no_grad():
-                    action = policy.select_action(observation_batch(policy, color, height))[0].cpu().numpy()
+                action = policy_action(policy, obs)
                 pick, place = decode_action(action)
                 seg = u.render_oracle()[2]
                 movable = set(u.world.movable_bodies())
@@ -180,19 +205,11 @@ def main(argv=None) -> None:
 
     ap = build_parser()
     args = ap.parse_args(argv)
-    if args.episodes < 1:
-        ap.error(f"--episodes: expected at least 1, got {args.episodes}")
-    if not (args.checkpoint / "config.json").is_file():
-        ap.error(f"--checkpoint: {args.checkpoint} has no config.json (expected a pretrained_model directory)")
+    check_args(ap, args)
     args.command = "python benchmarks/failure_analysis.py " + " ".join(argv if argv is not None else sys.argv[1:])
     episodes = run_episodes(args)
     summary = summarize(episodes)
-    text = markdown(summary, args, cpu_model())
-    print(text)
-    if args.out:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(text)
-        args.out.with_suffix(".json").write_text(json.dumps({"summary": summary, "episodes": episodes}, indent=1) + "\n")
+    write_report(args.out, markdown(summary, args, cpu_model()), summary, episodes)
 
 
 if __name__ == "__main__":

@@ -35,21 +35,19 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from failure_analysis import bodies_near  # noqa: E402
+from failure_analysis import bodies_near, check_args, policy_action, write_report  # noqa: E402
 
 
 def run_episodes(args) -> list[dict]:
     import gymnasium as gym
     import numpy as np
-    import torch
 
     from lerobot_transporter.datasets.recorder import seed_for
     from lerobot_transporter.envs import gym_id
     from lerobot_transporter.envs.tasks.base import TASK_BOUNDS
     from lerobot_transporter.geometry import pose_invert, pose_multiply
     from lerobot_transporter.schema import PIXEL_SIZE, decode_action
-    from lerobot_transporter.viz.qmaps import observation_batch
-    from lerobot_transporter.viz.wrapper import load_policy, split_observation
+    from lerobot_transporter.viz.wrapper import load_policy
 
     policy = load_policy(str(args.checkpoint), device=args.device)
     env = gym.make(gym_id(args.task), heightmap_source=args.heightmap_source,
@@ -68,10 +66,7 @@ def run_episodes(args) -> list[dict]:
                 oracle = u.oracle_action()
                 if oracle is None:
                     break
-                color, height, _, _ = split_observation(obs)
-                with torch.no_grad():
-                    action = policy.select_action(observation_batch(policy, color, height))[0].cpu().numpy()
-                pick, place = decode_action(action)
+                pick, place = decode_action(policy_action(policy, obs))
                 o_pick, o_place = decode_action(np.asarray(oracle))
                 seg = u.render_oracle()[2]
                 movable = set(u.world.movable_bodies())
@@ -155,19 +150,11 @@ def main(argv=None) -> None:
 
     ap = build_parser()
     args = ap.parse_args(argv)
-    if args.episodes < 1:
-        ap.error(f"--episodes: expected at least 1, got {args.episodes}")
-    if not (args.checkpoint / "config.json").is_file():
-        ap.error(f"--checkpoint: {args.checkpoint} has no config.json (expected a pretrained_model directory)")
+    check_args(ap, args)
     args.command = "python benchmarks/teacher_forced.py " + " ".join(argv if argv is not None else sys.argv[1:])
     episodes = run_episodes(args)
     summary = summarize(episodes)
-    text = markdown(summary, args, cpu_model())
-    print(text)
-    if args.out:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(text)
-        args.out.with_suffix(".json").write_text(json.dumps({"summary": summary, "episodes": episodes}, indent=1) + "\n")
+    write_report(args.out, markdown(summary, args, cpu_model()), summary, episodes)
 
 
 if __name__ == "__main__":
