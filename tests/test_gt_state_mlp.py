@@ -70,6 +70,16 @@ def test_paper_defaults():
         GtStateMlpConfig(steps=4)
 
 
+@pytest.mark.parametrize("kw, field", [
+    (dict(hidden_dims=(0,)), "hidden_dims"), (dict(dropout=-0.1), "dropout"), (dict(num_gaussians=0), "num_gaussians"),
+    (dict(temperature=0.0), "temperature"), (dict(action_selection="best"), "action_selection"),
+    (dict(aug_rotation_std_deg=-1.0), "aug_rotation_std_deg"), (dict(aug_translation_std=-1.0), "aug_translation_std"),
+])  # fmt: skip
+def test_config_fields_are_checked(kw, field):
+    with pytest.raises(ValueError, match=field):
+        GtStateMlpConfig(task="block-insertion", **kw)
+
+
 def test_mdn_nll_matches_the_reference_formula():
     torch.manual_seed(1)
     B, K, D = 5, 4, 3

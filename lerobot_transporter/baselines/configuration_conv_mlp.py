@@ -25,6 +25,7 @@ from lerobot.configs.types import NormalizationMode
 
 from ..policy.map_inputs import MapPolicyConfig
 from ..policy.optim import SingleStepAdamPolicyConfig
+from .mdn_fields import check_mdn_head_fields
 
 COLOR_KEY = "observation.images.color"
 HEIGHT_KEY = "observation.heightmap"
@@ -121,18 +122,7 @@ class ConvMlpConfig(SingleStepAdamPolicyConfig, MapPolicyConfig, PreTrainedConfi
                              "(7x7 stride-2 layer, then two 5x5 layers)")
         if len(self.conv_channels) != 3 or any(int(c) < 1 for c in self.conv_channels):
             raise ValueError(f"conv_channels: expected three positive channel counts, got {self.conv_channels}")
-        if not self.hidden_dims or any(int(d) < 1 for d in self.hidden_dims):
-            raise ValueError(f"hidden_dims: expected one or more positive widths, got {self.hidden_dims}")
-        if not 0.0 <= self.dropout < 1.0:
-            raise ValueError(f"dropout: expected a probability in [0, 1), got {self.dropout}")
-        if self.num_gaussians < 1:
-            raise ValueError(f"num_gaussians: expected >= 1, got {self.num_gaussians}")
-        if not self.temperature > 0 or not self.angle_scale > 0:
-            raise ValueError(f"temperature and angle_scale must be > 0, got {self.temperature}, {self.angle_scale}")
-        if self.action_selection not in ("sample", "mode"):
-            raise ValueError(f"action_selection: expected 'sample' or 'mode', got {self.action_selection!r}")
-        if not self.aug_rotation_std_deg >= 0:
-            raise ValueError(f"aug_rotation_std_deg: expected a standard deviation >= 0, got {self.aug_rotation_std_deg}")
+        check_mdn_head_fields(self)
 
     # ---- derived -------------------------------------------------------------------
 

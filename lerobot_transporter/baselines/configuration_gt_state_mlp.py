@@ -21,6 +21,7 @@ from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
 
 from ..policy.optim import SingleStepAdamPolicyConfig
 from ..schema import ACTION_DIM, FEATURE_ACTION, FEATURE_ENV_STATE, PIXEL_SIZE, env_state_dim
+from .mdn_fields import check_mdn_head_fields
 
 #: Tasks whose boxes vary in size: the state input adds each object's bounding box (the paper:
 #: palletizing-boxes, align-box-corner, packing-boxes).
@@ -134,18 +135,9 @@ class GtStateMlpConfig(SingleStepAdamPolicyConfig, PreTrainedConfig):
             from ..envs.tasks import get_task_class
 
             get_task_class(self.task)  # a clear error listing the task names
-        if not self.hidden_dims or any(int(h) < 1 for h in self.hidden_dims):
-            raise ValueError(f"hidden_dims: expected one or more positive widths, got {self.hidden_dims}")
-        if not 0.0 <= self.dropout < 1.0:
-            raise ValueError(f"dropout: expected a probability in [0, 1), got {self.dropout}")
-        if self.num_gaussians < 1:
-            raise ValueError(f"num_gaussians: expected >= 1, got {self.num_gaussians}")
-        if not self.temperature > 0 or not self.angle_scale > 0:
-            raise ValueError(f"temperature and angle_scale must be > 0, got {self.temperature}, {self.angle_scale}")
-        if self.action_selection not in ("sample", "mode"):
-            raise ValueError(f"action_selection: expected 'sample' or 'mode', got {self.action_selection!r}")
-        if not self.aug_rotation_std_deg >= 0 or not self.aug_translation_std >= 0:
-            raise ValueError("aug_rotation_std_deg and aug_translation_std: expected standard deviations >= 0")
+        check_mdn_head_fields(self)
+        if not self.aug_translation_std >= 0:
+            raise ValueError(f"aug_translation_std: expected a standard deviation >= 0, got {self.aug_translation_std}")
         if len(self.bounds) != 6:
             raise ValueError(f"bounds: expected 6 numbers (x_min, x_max, y_min, y_max, z_min, z_max), got {self.bounds}")
 
