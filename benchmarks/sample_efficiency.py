@@ -92,7 +92,8 @@ def run(cmd: list[str], log: Path) -> None:
 def evaluate(ckpt: Path, task: str, args, seed: int, n: int, out: Path) -> float:
     """lerobot-eval of ``ckpt`` into ``out``. A result already there is reused (resume) only if
     ``out/evaluated.json`` says it is of this checkpoint, seeds and episode count and it is newer
-    than the checkpoint's weights: the test directory is shared by whichever checkpoint is best."""
+    than the checkpoint's weights: the test directory is shared by whichever checkpoint is best.
+    ``args.env_flags`` (optional): more ``--env.*`` flags, e.g. ``--env.include_state=true``."""
     info, stamp = out / "eval_info.json", out / "evaluated.json"
     weights = ckpt / "model.safetensors"
     what = {"checkpoint": str(Path(ckpt).resolve()), "seed": seed, "n_episodes": n}
@@ -105,7 +106,7 @@ def evaluate(ckpt: Path, task: str, args, seed: int, n: int, out: Path) -> float
     cmd = [str(BIN / "lerobot-eval"), f"--policy.path={ckpt}", "--env.type=ravens", f"--env.task={task}",
            f"--env.heightmap_source={args.heightmap_source}", f"--eval.n_episodes={n}",
            f"--eval.batch_size={args.eval_batch_size}", f"--seed={seed}", f"--policy.device={args.device}",
-           f"--output_dir={out}"]  # fmt: skip
+           f"--output_dir={out}", *getattr(args, "env_flags", ())]  # fmt: skip
     if args.test_time_rotations > 1:
         cmd.append(f"--policy.test_time_rotations={args.test_time_rotations}")
     run(cmd, out.with_suffix(".log"))

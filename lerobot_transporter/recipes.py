@@ -101,3 +101,81 @@ RECIPES = {
         description="the paper's: full-size networks, 40k steps at batch 1, Adam lr 1e-4, rotation augmentation "
                     "std 60 deg, camera heightmaps; checkpoints 1k-40k validated on 20 episodes, the best tested on 100"),
 }  # fmt: skip
+
+
+@dataclass(frozen=True)
+class BaselineRecipe:
+    """One training and evaluation recipe of a baseline policy (``benchmarks/baselines_table.py``):
+    the policy type and its fields, the schedule, and the checkpoints validated, applied unchanged
+    to every task of the comparison."""
+
+    name: str
+    method: str  # the paper's name of the method, e.g. "GT-State MLP"
+    policy_type: str  # LeRobot policy type (--policy.type)
+    policy: tuple[tuple[str, object], ...]  # policy fields (--policy.<field>=<value>), beyond the type's defaults
+    steps: int
+    eval_steps: tuple[int, ...]
+    batch_size: int
+    include_state: bool = False  # the policy reads observation.environment_state (ravens-record --include-state)
+    heightmap_source: str = "orthographic"
+    val_episodes: int = 20
+    test_episodes: int = 100
+    description: str = ""
+
+    def __post_init__(self):
+        if not self.eval_steps or max(self.eval_steps) > self.steps or min(self.eval_steps) < 1:
+            raise ValueError(f"BaselineRecipe {self.name}: eval_steps must be in 1..steps={self.steps}, "
+                             f"got {self.eval_steps}")
+        if self.heightmap_source not in ("orthographic", "cameras"):
+            raise ValueError(f"BaselineRecipe {self.name}: heightmap_source must be 'orthographic' or 'cameras', "
+                             f"got {self.heightmap_source!r}")
+        if self.batch_size < 1:
+            raise ValueError(f"BaselineRecipe {self.name}: batch_size must be >= 1, got {self.batch_size}")
+
+    @property
+    def save_every(self) -> int:
+        import math
+
+        return math.gcd(*self.eval_steps)
+
+    def policy_flags(self) -> list[str]:
+        """``--policy.type`` and the recipe's policy fields as lerobot-train flags."""
+        def text(v):
+            return str(v).lower() if isinstance(v, bool) else str(v)
+
+        return [f"--policy.type={self.policy_type}", *(f"--policy.{k}={text(v)}" for k, v in self.policy)]
+
+
+_CPU_EVAL = "checkpoints validated on 20 episodes (seeds 5000+), the best tested on 100 (seeds 1000+)"
+
+BASELINE_RECIPES = {
+    # The paper's GT-State MLPs (appendix "Additional Baseline Details"): MLP 128-128, dropout 0.1,
+    # 26 Gaussians, Adam 2e-4, batch 128, 40k steps. On the CPU the schedule is cut to 5000 steps.
+    "gt-state-mlp-cpu": BaselineRecipe(
+        name="gt-state-mlp-cpu", method="GT-State MLP", policy_type="gt_state_mlp", policy=(("steps", 1),),
+        steps=5000, eval_steps=(2500, 5000), batch_size=128, include_state=True,
+        description=f"the paper's GT-State MLP, 5000 steps at batch 128 (the paper: 40k), Adam 2e-4; {_CPU_EVAL}"),
+    "gt-state-mlp-2step-cpu": BaselineRecipe(
+        name="gt-state-mlp-2step-cpu", method="GT-State MLP 2-Step", policy_type="gt_state_mlp",
+        policy=(("steps", 2),), steps=5000, eval_steps=(2500, 5000), batch_size=128, include_state=True,
+        description=f"the paper's 2-step GT-State MLP, 5000 steps at batch 128 (the paper: 40k), Adam 2e-4; {_CPU_EVAL}"),
+    # ConvMLP: the paper trains 20k steps at batch 4, Adam 2e-4; on the CPU 5000.
+    "conv-mlp-cpu": BaselineRecipe(
+        name="conv-mlp-cpu", method="Conv. MLP", policy_type="conv_mlp", policy=(),
+        steps=5000, eval_steps=(2500, 5000), batch_size=4,
+        description=f"ConvMLP from scratch, 5000 steps at batch 4 (the paper: 20k), Adam 2e-4; {_CPU_EVAL}"),
+    # Form2Fit at the Transporter's CPU width (cpu-v1): 1/8-width ResNet43_8s FCNs, 2000 steps.
+    "form2fit-cpu": BaselineRecipe(
+        name="form2fit-cpu", method="Form2Fit", policy_type="form2fit", policy=(("width_divisor", 8),),
+        steps=2000, eval_steps=(1000, 2000), batch_size=2,
+        description=f"Form2Fit with 1/8-width ResNet43_8s FCNs (as cpu-v1), 2000 steps at batch 2, lr 1e-4 / "
+                    f"1e-5 (matching); {_CPU_EVAL}"),
+    # The Transporter under the same runner, so its 2DoF rows (deterministic demos) sit beside the
+    # baselines': cpu-v1's settings exactly (its other rows come from the Ravens table).
+    "transporter-cpu-v1": BaselineRecipe(
+        name="transporter-cpu-v1", method="Transporter", policy_type="transporter",
+        policy=(("width_divisor", 8), ("lr", 3e-4), ("aug_rotation_std_deg", 180.0)),
+        steps=2000, eval_steps=(1000, 2000), batch_size=2,
+        description=f"the Transporter under recipe cpu-v1 (1/8 width, 2000 steps at batch 2, lr 3e-4, rotation "
+                    f"augmentation std 180 deg); {_CPU_EVAL}"),
+}  # fmt: skip
