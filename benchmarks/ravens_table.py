@@ -264,8 +264,25 @@ def readme_block(data: dict, recipe: str = "cpu-v1") -> str:
              "Paper: Zeng et al. 2020, Table 1. Best published: the highest of Equivariant Transporter "
              "(ETN), GR-ConvNet v2 (GR) and CLIPort without language (validation-scored); \"all\": a tie. Every run, its command, CPU "
              "and completion rate: [docs/benchmarks/ravens_table.md](docs/benchmarks/ravens_table.md).", "",
-             *summary_table(data, recipe), "", README_END]  # fmt: skip
-    return "\n".join(lines)
+             *summary_table(data, recipe), ""]  # fmt: skip
+    others = other_recipe_lines(data, recipe)
+    if others:
+        lines += ["Other recipes' cells (mean total reward x100 / the paper's):", "", *others, ""]
+    return "\n".join([*lines, README_END])
+
+
+def other_recipe_lines(data: dict, main: str) -> list[str]:
+    """One bullet per recipe other than ``main`` that has cells: each cell against the paper's."""
+    lines = []
+    for name in sorted(data.get("recipes", {})):
+        table = cells(data, name)
+        if name == main or not table:
+            continue
+        order = {t: i for i, t in enumerate((*TASKS, SIXDOF))}
+        parts = [f"{t} x{n} {c.text()} / {_num(published('TN', t, n))}"
+                 for (t, n), c in sorted(table.items(), key=lambda kv: (order.get(kv[0][0], 99), kv[0][1]))]
+        lines.append(f"- `{name}` ({data['recipes'][name]['description'].split(':')[0]}): " + "; ".join(parts) + ".")
+    return lines
 
 
 def doc_page(data: dict) -> str:

@@ -154,3 +154,11 @@ def test_recipes_that_differ_in_width_train_in_their_own_run_directories(rt, tmp
         dirs[name] = se._run_dir(args, "towers-of-hanoi", 10)
     assert len(set(dirs.values())) == 3
     assert dirs["cpu-v2"].name == "n10_rot180_w4" and dirs["cpu-v1"].name == "n10_rot180"
+
+
+def test_the_readme_lists_the_other_recipes_cells_under_the_main_table(rt):
+    data = rt.merge({"recipes": {}, "cells": []}, [_row("block-insertion", 1, 0.9)], rt.RECIPES["cpu-v1"])
+    data = rt.merge(data, [_row("towers-of-hanoi", 10, 0.91, recipe="cpu-v2")], rt.RECIPES["cpu-v2"])
+    block = rt.readme_block(data)
+    assert "- `cpu-v2` (cpu-v1 at 1/4 width): towers-of-hanoi x10 91.0 / 83.9." in block
+    assert "`cpu-v1` (" not in block  # the main recipe is the table, not a bullet
