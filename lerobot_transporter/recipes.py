@@ -159,11 +159,13 @@ BASELINE_RECIPES = {
         name="gt-state-mlp-2step-cpu", method="GT-State MLP 2-Step", policy_type="gt_state_mlp",
         policy=(("steps", 2),), steps=5000, eval_steps=(2500, 5000), batch_size=128, include_state=True,
         description=f"the paper's 2-step GT-State MLP, 5000 steps at batch 128 (the paper: 40k), Adam 2e-4; {_CPU_EVAL}"),
-    # ConvMLP: the paper trains 20k steps at batch 4, Adam 2e-4; on the CPU 5000.
+    # ConvMLP: the paper trains 20k steps at batch 4, Adam 2e-4. Its two 5x5 layers of 64
+    # channels on the 160 x 80 map make a batch-4 step about 1.8 s on one AMD EPYC core, so the
+    # CPU recipe stops at 2000 steps (about an hour, a cpu-v1 Transporter cell's cost).
     "conv-mlp-cpu": BaselineRecipe(
         name="conv-mlp-cpu", method="Conv. MLP", policy_type="conv_mlp", policy=(),
-        steps=5000, eval_steps=(2500, 5000), batch_size=4,
-        description=f"ConvMLP from scratch, 5000 steps at batch 4 (the paper: 20k), Adam 2e-4; {_CPU_EVAL}"),
+        steps=2000, eval_steps=(1000, 2000), batch_size=4,
+        description=f"ConvMLP from scratch, 2000 steps at batch 4 (the paper: 20k), Adam 2e-4; {_CPU_EVAL}"),
     # Form2Fit at the Transporter's CPU width (cpu-v1): 1/8-width ResNet43_8s FCNs, 2000 steps.
     "form2fit-cpu": BaselineRecipe(
         name="form2fit-cpu", method="Form2Fit", policy_type="form2fit", policy=(("width_divisor", 8),),
