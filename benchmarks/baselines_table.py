@@ -135,7 +135,8 @@ def merge(data: dict, rows: list[dict], recipe: BaselineRecipe) -> dict:
 def demo_root(workdir: Path, task: str, oracle: str, recipe: BaselineRecipe) -> Path:
     """``workdir/<task>/demos[_deterministic][_state]``: the plain one is the Ravens table's, so the
     image baselines train on the very demos the Transporter did; a state recording holds the same
-    episodes (the same train seeds) with ``observation.environment_state`` added."""
+    episodes (the same train seeds) with ``observation.environment_state`` and without the maps
+    (``--no-maps``: a frame loads in about 1 ms instead of 25, which at batch 128 is the step)."""
     name = "demos" + ("_deterministic" if oracle == "deterministic" else "") + ("_state" if recipe.include_state else "")
     return workdir / task / name
 
@@ -144,7 +145,7 @@ def record(task: str, oracle: str, n: int, recipe: BaselineRecipe, workdir: Path
     root = demo_root(workdir, task, oracle, recipe)
     se.run([str(se.BIN / "ravens-record"), "--task", task, "--episodes", str(n), "--root", str(root),
             "--heightmap-source", recipe.heightmap_source, "--oracle", oracle, "--no-progress",
-            *(["--include-state"] if recipe.include_state else [])], root.with_name(root.name + "_record.log"))  # fmt: skip
+            *(["--include-state", "--no-maps"] if recipe.include_state else [])], root.with_name(root.name + "_record.log"))  # fmt: skip
     return root
 
 

@@ -71,7 +71,7 @@ def test_a_state_cell_records_state_trains_the_recipe_and_evaluates_with_the_env
     bt.main(argv)
     recipe = bt.BASELINE_RECIPES["gt-state-mlp-cpu"]
     assert _progs(calls) == ["ravens-record", "lerobot-train"] + ["lerobot-eval"] * (len(recipe.eval_steps) + 1)
-    assert "--include-state" in calls[0] and calls[0][calls[0].index("--root") + 1].endswith("block-insertion/demos_state")
+    assert "--include-state" in calls[0] and "--no-maps" in calls[0] and calls[0][calls[0].index("--root") + 1].endswith("block-insertion/demos_state")
     train = calls[1]
     assert "--policy.type=gt_state_mlp" in train and "--policy.steps=1" in train
     assert f"--steps={recipe.steps}" in train and f"--batch_size={recipe.batch_size}" in train

@@ -180,3 +180,26 @@ def test_ravens_record_include_state_writes_the_feature(tmp_path):
     frame = ds[0]
     state = frame[schema.FEATURE_ENV_STATE].numpy()
     np.testing.assert_array_equal(state.reshape(2, 14)[:, :7], frame["gt.object_poses"].numpy().reshape(2, 7))
+
+
+def test_ravens_record_no_maps_keeps_the_state_and_drops_the_maps(tmp_path):
+    """``ravens-record --include-state --no-maps``: the same episode (same seed, same state and
+    actions) without the top-down maps; without ``--include-state`` it is refused."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_transporter.datasets.recorder import record
+    from lerobot_transporter.datasets.writer import RecordingRefused
+
+    kw = dict(heightmap_source="orthographic", include_state=True, pipeline=False, progress=False)
+    full = LeRobotDataset("local/s", root=record("block-insertion", 1, tmp_path / "full", "local/s", **kw).root)
+    lean = LeRobotDataset("local/s", root=record("block-insertion", 1, tmp_path / "lean", "local/s",
+                                                 include_maps=False, **kw).root)
+    assert "observation.heightmap" in full.meta.features and "observation.images.color" in full.meta.features
+    assert "observation.heightmap" not in lean.meta.features and "observation.images.color" not in lean.meta.features
+    assert lean.num_frames == full.num_frames
+    for i in range(lean.num_frames):
+        for key in (schema.FEATURE_ENV_STATE, "action", "next.done"):
+            np.testing.assert_array_equal(lean[i][key].numpy(), full[i][key].numpy())
+    with pytest.raises(RecordingRefused, match="--include-state"):
+        record("block-insertion", 1, tmp_path / "none", "local/s", heightmap_source="orthographic",
+               include_maps=False, pipeline=False, progress=False)

@@ -118,7 +118,7 @@ def _make_env(cfg: dict):
     )
 
 
-def simulate_episode(env, seed: int, include_cameras: bool) -> EpisodeResult:
+def simulate_episode(env, seed: int, include_cameras: bool, include_maps: bool = True) -> EpisodeResult:
     """Run the oracle from ``reset(seed)`` to the end; frames follow ``features.episode_frames``."""
     t0 = time.perf_counter()
     u = env.unwrapped
@@ -137,7 +137,8 @@ def simulate_episode(env, seed: int, include_cameras: bool) -> EpisodeResult:
         done = bool(terminated or truncated)
     total = float(infos[-1]["total_reward"])
     frames = episode_frames(
-        observations, actions, rewards, infos, u.task_description, u.ravens_task.max_objects, include_cameras
+        observations, actions, rewards, infos, u.task_description, u.ravens_task.max_objects, include_cameras,
+        include_maps,
     )
     return EpisodeResult(int(seed), frames, total, bool(total > 0.99), len(actions), time.perf_counter() - t0)
 
@@ -146,7 +147,7 @@ def _worker_run(seed: int) -> EpisodeResult:
     global _ENV
     if _ENV is None:
         _ENV = _make_env(_ENV_CFG)
-    return simulate_episode(_ENV, seed, _ENV_CFG["include_cameras"])
+    return simulate_episode(_ENV, seed, _ENV_CFG["include_cameras"], _ENV_CFG.get("include_maps", True))
 
 
 # ------------------------------------------------------------------------------ recording
@@ -211,6 +212,9 @@ class RecordConfig:
     #: Also store ``observation.environment_state`` (the env's ground-truth state, the GT-State
     #: baselines' input).
     include_state: bool = False
+    #: Store the top-down colour and height maps; False (``--no-maps``, with ``include_state``) makes a
+    #: dataset for the state-based policies only, much faster to load.
+    include_maps: bool = True
     #: The demonstrator: ``stochastic`` (the paper's) or ``deterministic`` (pick fixed relative to
     #: the object, place relative to its target; the paper's 2DoF block-insertion table).
     oracle: str = "stochastic"
@@ -247,6 +251,9 @@ class RecordConfig:
             raise RecordingRefused(
                 f"heightmap_source (--heightmap-source) must be one of {HEIGHTMAP_SOURCES}, got {self.heightmap_source!r}"
             )
+        if not self.include_maps and not self.include_state:
+            raise RecordingRefused("include_maps=False (--no-maps) leaves no observation a policy can read: "
+                                   "add include_state (--include-state)")
         from lerobot_transporter.envs.tasks.base import ORACLES
 
         if self.oracle not in ORACLES:
@@ -276,6 +283,7 @@ class RecordConfig:
             "keep_failures": bool(self.keep_failures),
             "source": "oracle",
             **({"include_state": True} if self.include_state else {}),
+            **({"include_maps": False} if not self.include_maps else {}),
             **({"oracle": self.oracle} if self.oracle != "stochastic" else {}),
         }
 
@@ -284,6 +292,7 @@ class RecordConfig:
         return {
             "task": self.task,
             "include_state": bool(self.include_state),
+            "include_maps": bool(self.include_maps),
             "oracle": self.oracle,
             "heightmap_source": self.heightmap_source,
             "include_cameras": bool(self.include_cameras),
@@ -310,7 +319,7 @@ class Recorder:
         cfg = self.cfg
         description, max_objects = task_info(cfg.task)
         self.target, first_index, self.end_index = shard_plan(cfg.episodes, cfg.shard)
-        features = build_features(max_objects, cfg.include_cameras, cfg.include_state)
+        features = build_features(max_objects, cfg.include_cameras, cfg.include_state, cfg.include_maps)
         # Appends to any dataset of the same task and frame settings (e.g. one the teleop recorder
         # created); this recorder's own settings (seeds, shard) must match when it resumes.
         self.writer = DemoWriter.open(cfg.root, cfg.repo_id, features, cfg.identity(description),
@@ -344,7 +353,8 @@ class Recorder:
             self._refill()
             while self.window and writer.num_episodes_from("oracle") + writer.num_pending < self.target:
                 idx, handle = self.window.popleft()
-                res = handle.get() if self.pool is not None else simulate_episode(self.env, handle, cfg.include_cameras)
+                res = handle.get() if self.pool is not None else simulate_episode(self.env, handle, cfg.include_cameras,
+                                                                                    cfg.include_maps)
                 self._refill()
                 self._take(idx, res)
                 since = time.perf_counter() - self.last_commit

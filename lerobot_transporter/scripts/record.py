@@ -71,6 +71,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--include-state", action="store_true",
                     help="also store observation.environment_state, the ground-truth object state "
                          "(the GT-State baselines' input; docs/baselines.md)")
+    ap.add_argument("--no-maps", dest="include_maps", action="store_false",
+                    help="with --include-state: leave out the top-down colour and height maps, a dataset for the "
+                         "state-based policies only (gt_state_mlp), which loads far faster")
     ap.add_argument("--oracle", choices=["stochastic", "deterministic"], default="stochastic",
                     help="the demonstrator: stochastic (the paper's: pick pixel uniform over the object) or "
                          "deterministic (pick at the object's origin, fixed relative to it; the paper's 2DoF "
@@ -136,7 +139,7 @@ def main(argv=None) -> int:
                 include_cameras=args.include_cameras, heightmap_source=args.heightmap_source,
                 overwrite=args.overwrite, commit_every=args.commit_every, command=command,
                 progress=not args.no_progress, pipeline=False if args.in_process else None,
-                include_state=args.include_state, oracle=args.oracle,
+                include_state=args.include_state, include_maps=args.include_maps, oracle=args.oracle,
             )
             root = res.root
             write_card(root, repo_id)
