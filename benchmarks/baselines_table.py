@@ -136,7 +136,7 @@ def demo_root(workdir: Path, task: str, oracle: str, recipe: BaselineRecipe) -> 
     """``workdir/<task>/demos[_deterministic][_state]``: the plain one is the Ravens table's, so the
     image baselines train on the very demos the Transporter did; a state recording holds the same
     episodes (the same train seeds) with ``observation.environment_state`` and without the maps
-    (``--no-maps``: a frame loads in about 1 ms instead of 25, which at batch 128 is the step)."""
+    (``--no-maps``: a frame loads in 0.4 ms instead of 21, which at batch 128 is most of the step)."""
     name = "demos" + ("_deterministic" if oracle == "deterministic" else "") + ("_state" if recipe.include_state else "")
     return workdir / task / name
 
