@@ -104,28 +104,17 @@ def cell_key(row: dict) -> tuple:
 
 
 def load(path: Path = RESULTS) -> dict:
-    if not path.is_file():
-        return {"recipes": {}, "cells": []}
-    data = json.loads(path.read_text())
-    for i, row in enumerate(data.get("cells", [])):
-        missing = [k for k in ("recipe", "task", "oracle", "demos", "seed", "test") if k not in row]
-        if missing:
-            raise SystemExit(f"baselines_table: {path}: cells[{i}] lacks {', '.join(missing)}")
-    return data
+    return rt.load(path, required=("recipe", "method", "task", "oracle", "demos", "seed", "test"), who="baselines_table")
+
+
+def _row_order(row: dict) -> tuple:
+    order = {r: i for i, r in enumerate(ROWS)}
+    return order.get((row["task"], row["oracle"]), len(order)), row["task"]
 
 
 def merge(data: dict, rows: list[dict], recipe: BaselineRecipe) -> dict:
-    """``data`` with ``rows`` added, each replacing the row of the same cell and seed."""
-    mine = {cell_key(r) for r in rows}
-    cells = [r for r in data.get("cells", []) if cell_key(r) not in mine] + rows
-    order = {row: i for i, row in enumerate(ROWS)}
-    cells.sort(key=lambda r: (r["recipe"], order.get((r["task"], r["oracle"]), len(order)), r["task"], r["demos"],
-                              r["seed"]))  # fmt: skip
-    recipes = dict(data.get("recipes", {}))
-    fields = {k: getattr(recipe, k) for k in recipe.__dataclass_fields__}
-    fields["policy"] = {k: v for k, v in recipe.policy}
-    recipes[recipe.name] = {k: list(v) if isinstance(v, tuple) else v for k, v in fields.items()}
-    return {"recipes": recipes, "cells": cells}
+    """``data`` with ``rows`` added, each replacing the row of the same cell, oracle and seed."""
+    return rt.merge(data, rows, recipe, key=cell_key, order=_row_order)
 
 
 # --------------------------------------------------------------------------------------------

@@ -30,7 +30,7 @@ import json
 import statistics
 import subprocess
 import sys
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 from lerobot_transporter.recipes import RECIPES, Recipe
@@ -127,25 +127,32 @@ def cell_key(row: dict) -> tuple:
     return row["recipe"], row["task"], row["demos"], row["seed"]
 
 
-def load(path: Path = RESULTS) -> dict:
+def load(path: Path = RESULTS, required=("recipe", "task", "demos", "seed", "test"), who="ravens_table") -> dict:
+    """A results file ({"recipes": ..., "cells": [...]}; empty if absent); a cell lacking one of
+    ``required`` is refused, naming the file and the cell."""
     if not path.is_file():
         return {"recipes": {}, "cells": []}
     data = json.loads(path.read_text())
     for i, row in enumerate(data.get("cells", [])):
-        missing = [k for k in ("recipe", "task", "demos", "seed", "test") if k not in row]
+        missing = [k for k in required if k not in row]
         if missing:
-            raise SystemExit(f"ravens_table: {path}: cells[{i}] lacks {', '.join(missing)}")
+            raise SystemExit(f"{who}: {path}: cells[{i}] lacks {', '.join(missing)}")
     return data
 
 
-def merge(data: dict, rows: list[dict], recipe: Recipe) -> dict:
-    """``data`` with ``rows`` added, each replacing the row of the same cell and seed."""
-    mine = {cell_key(r) for r in rows}
-    cells = [r for r in data.get("cells", []) if cell_key(r) not in mine] + rows
+def _task_order(row: dict) -> tuple:
     order = {t: i for i, t in enumerate((*TASKS, SIXDOF))}
-    cells.sort(key=lambda r: (r["recipe"], order.get(r["task"], len(order)), r["task"], r["demos"], r["seed"]))
+    return order.get(row["task"], len(order)), row["task"]
+
+
+def merge(data: dict, rows: list[dict], recipe, key=cell_key, order=_task_order) -> dict:
+    """``data`` with ``rows`` added, each replacing the row of the same ``key`` (cell and seed),
+    sorted by recipe, ``order``, demos and seed; ``recipe``'s fields are stored beside them."""
+    mine = {key(r) for r in rows}
+    cells = [r for r in data.get("cells", []) if key(r) not in mine] + rows
+    cells.sort(key=lambda r: (r["recipe"], *order(r), r["demos"], r["seed"]))
     recipes = dict(data.get("recipes", {}))
-    recipes[recipe.name] = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(recipe).items()}
+    recipes[recipe.name] = recipe.as_json()
     return {"recipes": recipes, "cells": cells}
 
 

@@ -8,7 +8,7 @@ Pure Python (no torch, no pybullet).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 
 @dataclass(frozen=True)
@@ -52,6 +52,10 @@ class Recipe:
         import math
 
         return math.gcd(*self.eval_steps)
+
+    def as_json(self) -> dict:
+        """The recipe's fields as JSON values (tuples as lists), as results files store them."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
 
     def train_overrides(self) -> dict:
         """The recipe as lerobot-train config fields (dotted names, as on its command line); the
@@ -137,6 +141,12 @@ class BaselineRecipe:
         import math
 
         return math.gcd(*self.eval_steps)
+
+    def as_json(self) -> dict:
+        """The recipe's fields as JSON values (tuples as lists, the policy fields as a dict)."""
+        out = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+        out["policy"] = dict(self.policy)
+        return out
 
     def policy_flags(self) -> list[str]:
         """``--policy.type`` and the recipe's policy fields as lerobot-train flags."""
