@@ -28,7 +28,6 @@ import argparse
 import datetime
 import json
 import statistics
-import subprocess
 import sys
 from pathlib import Path
 
@@ -142,11 +141,11 @@ def run_dir(workdir: Path, recipe: BaselineRecipe, task: str, oracle: str, n: in
     return workdir / task / f"{recipe.name}{'_deterministic' if oracle == 'deterministic' else ''}_n{n}_seed{seed}"
 
 
-def train_flags(recipe: BaselineRecipe, task: str, root: Path, n: int, seed: int, device: str, out: Path) -> list[str]:
+def train_flags(recipe: BaselineRecipe, task: str, root: Path, n: int, seed: int, device: str) -> list[str]:
     return [*recipe.policy_flags(), f"--policy.device={device}", f"--dataset.repo_id=local/ravens_{task}",
             f"--dataset.root={root}", f"--dataset.episodes={json.dumps(list(range(n)))}", f"--steps={recipe.steps}",
             f"--batch_size={recipe.batch_size}", f"--seed={seed}", f"--save_freq={recipe.save_every}",
-            "--env_eval_freq=0", "--num_workers=0", "--log_freq=100", "--wandb.enable=false", f"--output_dir={out}"]  # fmt: skip
+            "--env_eval_freq=0", "--num_workers=0", "--log_freq=100", "--wandb.enable=false"]  # fmt: skip
 
 
 def same_run(cfg: dict, recipe: BaselineRecipe, root: Path, n: int, seed: int) -> bool:
@@ -159,38 +158,12 @@ def same_run(cfg: dict, recipe: BaselineRecipe, root: Path, n: int, seed: int) -
 
 
 def train(recipe: BaselineRecipe, task: str, root: Path, n: int, seed: int, device: str, rdir: Path) -> float | None:
-    """lerobot-train to ``recipe.steps`` in ``rdir/train``; returns the cumulative training seconds."""
-    import time
-
-    train_dir, timing = rdir / "train", rdir / "train_time.json"
-    spent = json.loads(timing.read_text()) if timing.is_file() else {"seconds": None, "steps": 0}
-    done = se._checkpoints(train_dir)
-
-    def config(step):
-        return json.loads((train_dir / "checkpoints" / f"{step:06d}" / "pretrained_model" / "train_config.json").read_text())
-
-    if recipe.steps in done:
-        if not same_run(config(recipe.steps), recipe, root, n, seed):
-            raise SystemExit(f"baselines_table: {rdir} holds a finished run with other settings; remove it or use "
-                             "another --workdir")
-        return spent["seconds"] if spent.get("steps") == recipe.steps else None
-    last = max((s for s in done if s < recipe.steps), default=None)
-    t0 = time.time()
-    log = rdir / "train.log"
-    if last is not None and same_run(config(last), recipe, root, n, seed):
-        if log.is_file():
-            log.rename(rdir / f"train_to_{last}.log")
-        cfg_path = train_dir / "checkpoints" / f"{last:06d}" / "pretrained_model" / "train_config.json"
-        se.run([str(se.BIN / "lerobot-train"), f"--config_path={cfg_path}", "--resume=true",
-                f"--steps={recipe.steps}", f"--save_freq={recipe.save_every}"], log)  # fmt: skip
-        previous = spent["seconds"]
-    else:
-        subprocess.run(["rm", "-rf", str(train_dir)], check=True)
-        se.run([str(se.BIN / "lerobot-train"), *train_flags(recipe, task, root, n, seed, device, train_dir)], log)
-        previous = 0.0
-    seconds = None if previous is None else round(previous + time.time() - t0, 1)
-    timing.write_text(json.dumps({"seconds": seconds, "steps": recipe.steps}) + "\n")
-    return seconds
+    """lerobot-train to ``recipe.steps`` in ``rdir/train`` (reused or resumed as
+    ``sample_efficiency.train_or_resume`` does); returns the cumulative training seconds."""
+    return se.train_or_resume(rdir, recipe.steps, recipe.save_every, lambda cfg: same_run(cfg, recipe, root, n, seed),
+                              train_flags(recipe, task, root, n, seed, device),
+                              f"baselines_table: {rdir} holds a finished run with other settings; remove it or use "
+                              "another --workdir")
 
 
 def eval_args(recipe: BaselineRecipe, device: str) -> argparse.Namespace:

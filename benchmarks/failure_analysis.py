@@ -81,21 +81,69 @@ def summarize(episodes: list[dict]) -> dict:
         "outcomes": {o: total.get(o, 0) for o in OUTCOMES},
         "by_step": {k: {o: c.get(o, 0) for o in OUTCOMES} for k, c in sorted(by_step.items())},
         "first_action": {"pick_error_mm": med("pick_error_mm"), "place_error_mm": med("place_error_mm"),
+                         "place_given_pick_error_mm": med("place_given_pick_error_mm"),
                          "place_yaw_error_deg": med("place_yaw_error_deg"),
                          "same_object_as_oracle": sum(bool(f.get("same_object")) for f in firsts)},
     }  # fmt: skip
 
 
+def load_checkpoint(path: Path, device: str):
+    """Any of this project's policies (the Transporter, the baselines) from a pretrained_model
+    directory, by the ``type`` in its config.json (LeRobot's ``get_policy_class``), in eval mode."""
+    import lerobot_transporter.baselines  # noqa: F401  (registers the baselines' policy types)
+    import lerobot_transporter.policy  # noqa: F401  (registers "transporter")
+    from lerobot.policies.factory import get_policy_class
+
+    kind = json.loads((path / "config.json").read_text()).get("type")
+    policy = get_policy_class(kind).from_pretrained(str(path))
+    policy.to(device)
+    policy.eval()
+    return policy
+
+
+def reads_state(policy) -> bool:
+    """Whether the policy acts on ``observation.environment_state`` (the GT-State MLPs) rather
+    than on the top-down maps."""
+    return hasattr(policy.config, "state_key")
+
+
 def policy_action(policy, obs):
-    """The policy's action (a numpy vector in the schema's layout) on one env observation."""
+    """The policy's action (a numpy vector in the schema's layout) on one env observation (built
+    with ``include_state=True`` for a policy that :func:`reads_state`)."""
     import torch
 
+    from lerobot_transporter.schema import OBS_ENV_STATE
     from lerobot_transporter.viz.qmaps import observation_batch
     from lerobot_transporter.viz.wrapper import split_observation
 
-    color, height, _, _ = split_observation(obs)
+    if reads_state(policy):
+        dev = next(policy.parameters()).device
+        batch = {policy.config.state_key: torch.as_tensor(obs[OBS_ENV_STATE], dtype=torch.float32)[None].to(dev)}
+    else:
+        color, height, _, _ = split_observation(obs)
+        batch = observation_batch(policy, color, height)
     with torch.no_grad():
-        return policy.select_action(observation_batch(policy, color, height))[0].cpu().numpy()
+        return policy.select_action(batch)[0].cpu().numpy()
+
+
+def place_given_pick_error(env, pick, place, bodies: set[int]) -> float | None:
+    """Distance [m] from ``place`` to the place its own ``pick`` implies: the first goal's object
+    under the pick, carried to the goal target nearest ``place`` (the oracle's
+    ``place_pose_for``). It separates a place that is wrong for the pick made from one that only
+    differs from the oracle's because the pick point differs (the stochastic oracle picks anywhere
+    on the object). None when the pick is on no object of the first goal."""
+    import numpy as np
+
+    task = env.ravens_task
+    if not task.goals:
+        return None
+    goal = task.goals[0]
+    for body, _ in goal.objects:
+        if body in bodies:
+            target = min(goal.targets, key=lambda t: float(np.linalg.norm(np.asarray(t[0])[:2] - place.position[:2])))
+            want = task.place_pose_for(env, body, (pick.position, pick.quaternion), target)
+            return float(np.linalg.norm(np.asarray(want[0])[:2] - place.position[:2]))
+    return None
 
 
 def check_args(ap: argparse.ArgumentParser, args) -> None:
@@ -123,10 +171,9 @@ def run_episodes(args) -> list[dict]:
     from lerobot_transporter.envs.tasks.base import TASK_BOUNDS
     from lerobot_transporter.geometry import yaw_from_quat
     from lerobot_transporter.schema import PIXEL_SIZE, decode_action
-    from lerobot_transporter.viz.wrapper import load_policy
-
-    policy = load_policy(str(args.checkpoint), device=args.device)
-    env = gym.make(gym_id(args.task), heightmap_source=args.heightmap_source, split="test")
+    policy = load_checkpoint(args.checkpoint, args.device)
+    env = gym.make(gym_id(args.task), heightmap_source=args.heightmap_source, split="test",
+                   include_state=reads_state(policy))
     push = env.unwrapped.ravens_task.primitive == "push"
     episodes = []
     try:
@@ -149,8 +196,10 @@ def run_episodes(args) -> list[dict]:
                         o_pick, o_place = decode_action(np.asarray(oracle))
                         yaw = abs(math.remainder(yaw_from_quat(place.quaternion) - yaw_from_quat(o_place.quaternion),
                                                  2 * math.pi))
+                        given = None if push else place_given_pick_error(u, pick, place, under)
                         ep["first"] = {
                             "pick_error_mm": 1000 * float(np.linalg.norm(pick.position[:2] - o_pick.position[:2])),
+                            "place_given_pick_error_mm": None if given is None else 1000 * given,
                             "place_error_mm": 1000 * float(np.linalg.norm(place.position[:2] - o_place.position[:2])),
                             "place_yaw_error_deg": math.degrees(yaw),
                             "same_object": bool(under & bodies_near(seg, TASK_BOUNDS, PIXEL_SIZE, o_pick.position[:2])),
@@ -180,7 +229,8 @@ def markdown(summary: dict, args, cpu: str) -> str:
     lines.append("| all | " + str(sum(summary["outcomes"].values())) + " | "
                  + " | ".join(str(summary["outcomes"][o]) for o in OUTCOMES) + " |")
     lines += ["", f"First action against the oracle's (medians): pick {f['pick_error_mm']} mm, place "
-              f"{f['place_error_mm']} mm, place yaw {f['place_yaw_error_deg']} deg; the pick is on the oracle's "
+              f"{f['place_error_mm']} mm, place yaw {f['place_yaw_error_deg']} deg; place against the place its own "
+              f"pick implies {f.get('place_given_pick_error_mm')} mm; the pick is on the oracle's "
               f"object in {f['same_object_as_oracle']} of {summary['episodes']} episodes (multi-object tasks "
               "have several right picks, so a different object is not by itself an error).", ""]
     return "\n".join(lines)

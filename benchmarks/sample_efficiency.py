@@ -235,44 +235,54 @@ def _same_run(cfg: dict, task: str, n: int, args) -> bool:
             and pol.get("place_head") == _place_head(task) and same_frame)
 
 
-def train(task: str, n: int, demo_root: Path, run_dir: Path, args, save_every: int) -> float | None:
-    """lerobot-train to ``args.steps`` in ``run_dir/train``; returns the cumulative training seconds
+def train_or_resume(run_dir: Path, steps: int, save_every: int, same_run, fresh_flags: list[str], refusal: str) -> float | None:
+    """lerobot-train to ``steps`` in ``run_dir/train``; returns the cumulative training seconds
     (``run_dir/train_time.json``; None when unknown).
 
-    A run that already reached ``args.steps`` is reused; one that stopped earlier with the same
-    settings (or a shorter schedule) is continued from its last checkpoint with LeRobot's own
-    ``--resume=true``, so its earlier checkpoints stay valid; anything else is trained afresh."""
+    A run that already reached ``steps`` is reused; one that stopped earlier with the same settings
+    (``same_run(train_config) -> bool``; or a shorter schedule) is continued from its last checkpoint
+    with LeRobot's own ``--resume=true``, so its earlier checkpoints stay valid; anything else is
+    trained afresh with ``lerobot-train *fresh_flags --output_dir=run_dir/train``. A finished run with
+    other settings stops the program with ``refusal``."""
     train_dir = run_dir / "train"
     timing = run_dir / "train_time.json"
     spent = json.loads(timing.read_text()) if timing.is_file() else {"seconds": None, "steps": 0}
     done = _checkpoints(train_dir)
-    if args.steps in done:
-        cfg_path = train_dir / "checkpoints" / f"{args.steps:06d}" / "pretrained_model" / "train_config.json"
-        if not _same_run(json.loads(cfg_path.read_text()), task, n, args):
-            raise SystemExit(f"sample_efficiency: {run_dir} holds a finished run with other settings "
-                             f"(lr, batch, width, demos or SE(3) head; see {cfg_path}); give this run its own "
-                             "--tag or --workdir")
+
+    def config_path(step: int) -> Path:
+        return train_dir / "checkpoints" / f"{step:06d}" / "pretrained_model" / "train_config.json"
+
+    if steps in done:
+        if not same_run(json.loads(config_path(steps).read_text())):
+            raise SystemExit(f"{refusal} (see {config_path(steps)})")
         # the timing is of the run's last schedule: a shorter schedule reused from a longer run has none
-        return spent["seconds"] if spent.get("steps") == args.steps else None
+        return spent["seconds"] if spent.get("steps") == steps else None
     log = run_dir / "train.log"
-    last = max((s for s in done if s < args.steps), default=None)
-    cfg_path = train_dir / "checkpoints" / f"{last:06d}" / "pretrained_model" / "train_config.json" if last else None
+    last = max((s for s in done if s < steps), default=None)
     t0 = time.time()
-    if cfg_path is not None and _same_run(json.loads(cfg_path.read_text()), task, n, args):
+    if last is not None and same_run(json.loads(config_path(last).read_text())):
         if log.is_file():  # keep the earlier part's log next to the continuation's
             log.rename(run_dir / f"train_to_{last}.log")
-        run([str(BIN / "lerobot-train"), f"--config_path={cfg_path}", "--resume=true", f"--steps={args.steps}",
+        run([str(BIN / "lerobot-train"), f"--config_path={config_path(last)}", "--resume=true", f"--steps={steps}",
              f"--save_freq={save_every}"], log)  # fmt: skip
         previous = spent["seconds"]
     else:
         subprocess.run(["rm", "-rf", str(train_dir)], check=True)
-        episodes = json.dumps(list(range(n)))
-        se3_flags = ([f"--policy.se3_tilt_frame={_tilt_frame(task, args)}",
-                      f"--policy.se3_separate_networks={str(_networks(task, args) == 'separate').lower()}",
-                      f"--policy.se3_values={_values(task, args)}",
-                      *([f"--policy.se3_lr={args.se3_lr}"] if args.se3_lr is not None else [])]
-                     if _place_head(task) == "se3" else [])
-        run([str(BIN / "lerobot-train"), "--policy.type=transporter", f"--policy.place_head={_place_head(task)}",
+        run([str(BIN / "lerobot-train"), *fresh_flags, f"--output_dir={train_dir}"], log)
+        previous = 0.0
+    seconds = None if previous is None else round(previous + time.time() - t0, 1)
+    timing.write_text(json.dumps({"seconds": seconds, "steps": steps}) + "\n")
+    return seconds
+
+
+def train(task: str, n: int, demo_root: Path, run_dir: Path, args, save_every: int) -> float | None:
+    """This benchmark's Transporter run for one cell, through :func:`train_or_resume`."""
+    se3_flags = ([f"--policy.se3_tilt_frame={_tilt_frame(task, args)}",
+                  f"--policy.se3_separate_networks={str(_networks(task, args) == 'separate').lower()}",
+                  f"--policy.se3_values={_values(task, args)}",
+                  *([f"--policy.se3_lr={args.se3_lr}"] if args.se3_lr is not None else [])]
+                 if _place_head(task) == "se3" else [])
+    flags = ["--policy.type=transporter", f"--policy.place_head={_place_head(task)}",
              *se3_flags, f"--policy.width_divisor={args.width_divisor}",
              *([f"--policy.aug_rotation_std_deg={args.aug_rotation_std_deg}"]
                if args.aug_rotation_std_deg is not None else []),
@@ -281,13 +291,12 @@ def train(task: str, n: int, demo_root: Path, run_dir: Path, args, save_every: i
              *([f"--policy.backbone={args.backbone}", f"--policy.group_order={args.group_order}"]
                if args.backbone == "equivariant" else []),
              f"--policy.lr={args.lr}", f"--policy.device={args.device}", f"--dataset.repo_id=local/ravens_{task}",
-             f"--dataset.root={demo_root}", f"--dataset.episodes={episodes}", f"--steps={args.steps}",
-             f"--batch_size={args.batch_size}", f"--seed={args.seed}", f"--save_freq={save_every}", "--env_eval_freq=0", "--num_workers=0",
-             "--log_freq=100", "--wandb.enable=false", f"--output_dir={train_dir}"], log)  # fmt: skip
-        previous = 0.0
-    seconds = None if previous is None else round(previous + time.time() - t0, 1)
-    timing.write_text(json.dumps({"seconds": seconds, "steps": args.steps}) + "\n")
-    return seconds
+             f"--dataset.root={demo_root}", f"--dataset.episodes={json.dumps(list(range(n)))}", f"--steps={args.steps}",
+             f"--batch_size={args.batch_size}", f"--seed={args.seed}", f"--save_freq={save_every}", "--env_eval_freq=0",
+             "--num_workers=0", "--log_freq=100", "--wandb.enable=false"]  # fmt: skip
+    return train_or_resume(run_dir, args.steps, save_every, lambda cfg: _same_run(cfg, task, n, args), flags,
+                           f"sample_efficiency: {run_dir} holds a finished run with other settings (lr, batch, width, "
+                           "demos or SE(3) head); give this run its own --tag or --workdir")
 
 
 def record_demos(task: str, n: int, args) -> Path:

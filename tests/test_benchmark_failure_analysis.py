@@ -38,16 +38,18 @@ def test_bodies_near_searches_the_cup_radius_and_stays_on_the_map(fa):
 
 def test_summary_counts_by_step(fa):
     eps = [{"outcomes": ["rewarded", "place wrong", "rewarded"], "total_reward": 1.0,
-            "first": {"pick_error_mm": 10.0, "place_error_mm": 30.0, "place_yaw_error_deg": 5.0, "same_object": True}},
+            "first": {"pick_error_mm": 10.0, "place_error_mm": 30.0, "place_yaw_error_deg": 5.0, "same_object": True,
+                      "place_given_pick_error_mm": 4.0}},
            {"outcomes": ["pick missed", "refused"], "total_reward": 0.0,
-            "first": {"pick_error_mm": 50.0, "place_error_mm": 70.0, "place_yaw_error_deg": 15.0, "same_object": False}}]
+            "first": {"pick_error_mm": 50.0, "place_error_mm": 70.0, "place_yaw_error_deg": 15.0, "same_object": False,
+                      "place_given_pick_error_mm": None}}]  # pick on no goal object
     s = fa.summarize(eps)
     assert s["completed"] == 1 and s["mean_total_reward"] == 0.5
     assert s["by_step"][0] == {"rewarded": 1, "refused": 0, "pick missed": 1, "place wrong": 0}
     assert s["by_step"][2] == {"rewarded": 1, "refused": 0, "pick missed": 0, "place wrong": 0}
     assert s["outcomes"] == {"rewarded": 2, "refused": 1, "pick missed": 1, "place wrong": 1}
     assert s["first_action"] == {"pick_error_mm": 30.0, "place_error_mm": 50.0, "place_yaw_error_deg": 10.0,
-                                 "same_object_as_oracle": 1}
+                                 "place_given_pick_error_mm": 4.0, "same_object_as_oracle": 1}
 
 
 def test_one_episode_end_to_end(fa, tmp_path):
@@ -66,3 +68,40 @@ def test_one_episode_end_to_end(fa, tmp_path):
     assert "| step | episodes | rewarded | refused | pick missed | place wrong |" in out.read_text()
     with pytest.raises(SystemExit):
         fa.main(["--checkpoint", str(tmp_path), "--task", "block-insertion"])  # no config.json there
+
+
+def test_place_given_pick_error_is_zero_for_the_oracle(fa):
+    """The stochastic oracle's place is the one its own pick implies, wherever on the block it
+    picks; moving the place 2 cm moves the error 2 cm; a pick off the goal's object has none."""
+    import gymnasium as gym
+    import numpy as np
+
+    from lerobot_transporter.envs import gym_id
+    from lerobot_transporter.schema import decode_action
+
+    env = gym.make(gym_id("block-insertion"), heightmap_source="orthographic")
+    try:
+        env.reset(seed=3)
+        u = env.unwrapped
+        pick, place = decode_action(np.asarray(u.oracle_action()))
+        (body, _), = u.ravens_task.goals[0].objects
+        assert fa.place_given_pick_error(u, pick, place, {body}) == pytest.approx(0.0, abs=1e-6)
+        place.position[0] += 0.02
+        assert fa.place_given_pick_error(u, pick, place, {body}) == pytest.approx(0.02, abs=1e-6)
+        assert fa.place_given_pick_error(u, pick, place, set()) is None
+    finally:
+        env.close()
+
+
+def test_state_policy_episode(fa, tmp_path):
+    """A GT-State policy acts on the env's ground-truth state (the env is built with it)."""
+    pytest.importorskip("lerobot")
+    from lerobot_transporter.baselines.configuration_gt_state_mlp import GtStateMlpConfig
+    from lerobot_transporter.baselines.modeling_gt_state_mlp import GtStateMlpPolicy
+
+    ckpt = tmp_path / "pretrained_model"
+    GtStateMlpPolicy(GtStateMlpConfig(task="block-insertion", hidden_dims=(8,))).save_pretrained(ckpt)
+    out = tmp_path / "failures.md"
+    fa.main(["--checkpoint", str(ckpt), "--task", "block-insertion", "--episodes", "1", "--out", str(out)])
+    (ep,) = json.loads(out.with_suffix(".json").read_text())["episodes"]
+    assert ep["first"] is not None and "place_given_pick_error_mm" in ep["first"]
