@@ -90,9 +90,10 @@ def summarize(episodes: list[dict]) -> dict:
 def load_checkpoint(path: Path, device: str):
     """Any of this project's policies (the Transporter, the baselines) from a pretrained_model
     directory, by the ``type`` in its config.json (LeRobot's ``get_policy_class``), in eval mode."""
+    from lerobot.policies.factory import get_policy_class
+
     import lerobot_transporter.baselines  # noqa: F401  (registers the baselines' policy types)
     import lerobot_transporter.policy  # noqa: F401  (registers "transporter")
-    from lerobot.policies.factory import get_policy_class
 
     kind = json.loads((path / "config.json").read_text()).get("type")
     policy = get_policy_class(kind).from_pretrained(str(path))
