@@ -2,7 +2,8 @@
 
 The paper compares the Transporter with Form2Fit, ConvMLP, GT-State MLP and GT-State MLP 2-step
 on every task (its "Baseline comparisons" table) and on 2DoF block-insertion from deterministic
-against stochastic demonstrations (its translation-only table). This script runs that comparison
+against stochastic demonstrations (its translation-only table); beside them, LeRobot's ACT on
+block-insertion and place-red-in-green from 10 and 100 demos. This script runs that comparison
 one cell at a time: for a baseline recipe (``lerobot_transporter.recipes.BASELINE_RECIPES``), a
 task, an oracle and a demo count it records the demos once (``ravens-record``, with
 ``--include-state`` for the state-based policies), trains with ``lerobot-train``, scores each
@@ -50,7 +51,15 @@ END = "<!-- baselines-table:end -->"
 ROWS = (("block-insertion", "stochastic"), ("place-red-in-green", "stochastic"), ("align-box-corner", "stochastic"),
         ("block-insertion-translation", "deterministic"), ("block-insertion-translation", "stochastic"))  # fmt: skip
 DEMO_COUNTS = (1, 10, 100)
-METHODS = ("Form2Fit", "Conv. MLP", "GT-State MLP", "GT-State MLP 2-Step")
+METHODS = ("Form2Fit", "Conv. MLP", "GT-State MLP", "GT-State MLP 2-Step", "ACT (LeRobot)")
+#: Methods compared on part of the grid only: (rows, demo counts). LeRobot's ACT, the policy a
+#: LeRobot user would try first, on block-insertion and place-red-in-green from 10 and 100 demos.
+SCOPE = {"ACT (LeRobot)": ((("block-insertion", "stochastic"), ("place-red-in-green", "stochastic")), (10, 100))}
+
+
+def in_scope(method: str, task: str, oracle: str, demos: int | None = None) -> bool:
+    rows, counts = SCOPE.get(method, (ROWS, DEMO_COUNTS))
+    return (task, oracle) in rows and (demos is None or demos in counts)
 
 #: The paper's numbers (Zeng et al. 2020): mean % at 1 / 10 / 100 / 1000 demos, from its
 #: "Baseline comparisons" table and (block-insertion-translation) its translation-only table.
@@ -243,6 +252,8 @@ def comparison_table(data: dict, ravens: dict, only_run: bool = False) -> list[s
         if only_run and (task, oracle) not in run:
             continue
         for method in ("Transporter", *METHODS):
+            if not in_scope(method, task, oracle):
+                continue
             parts = [f"{_text(got.get((method, task, oracle, n)))} / "
                      + ("-" if paper(method, task, oracle, n) is None else f"{paper(method, task, oracle, n):g}")
                      for n in DEMO_COUNTS]  # fmt: skip
@@ -265,7 +276,8 @@ def detail_table(data: dict) -> list[str]:
 
 def missing_cells(data: dict) -> list[tuple[str, str, str, int]]:
     have = scores(data)
-    return [(m, t, o, n) for t, o in ROWS for m in METHODS for n in DEMO_COUNTS if (m, t, o, n) not in have]
+    return [(m, t, o, n) for t, o in ROWS for m in METHODS for n in DEMO_COUNTS
+            if in_scope(m, t, o, n) and (m, t, o, n) not in have]
 
 
 def block(data: dict, ravens: dict, detail: bool) -> str:
@@ -324,6 +336,13 @@ def main(argv=None) -> None:
     if args.cmd == "run":
         if any(n < 1 for n in args.demos):
             ap.error(f"--demos: expected counts >= 1, got {args.demos}")
+        method = BASELINE_RECIPES[args.recipe].method
+        outside = [(t, n) for t in args.tasks for n in args.demos
+                   if method in SCOPE and not in_scope(method, t, args.oracle, n)]
+        if outside:
+            rows, counts = SCOPE[method]
+            ap.error(f"--tasks/--demos: {method} is compared on {', '.join(t for t, _ in rows)} from "
+                     f"{'/'.join(map(str, counts))} demos only (stochastic oracle); got {outside}")
         if args.oracle == "deterministic" and any(t != "block-insertion-translation" for t in args.tasks):
             ap.error("--oracle deterministic: the comparison has deterministic demos for block-insertion-translation only")
         run_cells(args)

@@ -151,7 +151,7 @@ class BaselineRecipe:
     def policy_flags(self) -> list[str]:
         """``--policy.type`` and the recipe's policy fields as lerobot-train flags."""
         def text(v):
-            return str(v).lower() if isinstance(v, bool) else str(v)
+            return "null" if v is None else str(v).lower() if isinstance(v, bool) else str(v)
 
         return [f"--policy.type={self.policy_type}", *(f"--policy.{k}={text(v)}" for k, v in self.policy)]
 
@@ -182,6 +182,19 @@ BASELINE_RECIPES = {
         steps=2000, eval_steps=(1000, 2000), batch_size=2,
         description=f"Form2Fit with 1/8-width ResNet43_8s FCNs (as cpu-v1), 2000 steps at batch 2, lr 1e-4 / "
                     f"1e-5 (matching); {_CPU_EVAL}"),
+    # LeRobot's own ACT (Zhao et al. 2023), the policy a LeRobot user would reach for, sized for
+    # this CPU: the ResNet-18 backbone from scratch (torchvision's ImageNet weights need a
+    # download), a 256-wide transformer with 2 encoder layers and no VAE, one action per
+    # inference (a Ravens step is a whole pick-and-place, so there is nothing to chunk), lr 1e-4.
+    "act-cpu": BaselineRecipe(
+        name="act-cpu", method="ACT (LeRobot)", policy_type="act",
+        policy=(("chunk_size", 1), ("n_action_steps", 1), ("pretrained_backbone_weights", None), ("use_vae", False),
+                ("dim_model", 256), ("dim_feedforward", 1024), ("n_encoder_layers", 2), ("optimizer_lr", 1e-4),
+                ("optimizer_lr_backbone", 1e-4), ("push_to_hub", False)),
+        steps=2000, eval_steps=(1000, 2000), batch_size=8,
+        description=f"LeRobot's ACT on the top-down colour image and the tool pose: ResNet-18 from scratch, "
+                    f"transformer width 256, 2 encoder layers, no VAE, chunk size 1, 2000 steps at batch 8, "
+                    f"Adam lr 1e-4; {_CPU_EVAL}"),
     # The Transporter under the same runner, so its 2DoF rows (deterministic demos) sit beside the
     # baselines': cpu-v1's settings exactly (its other rows come from the Ravens table).
     "transporter-cpu-v1": BaselineRecipe(

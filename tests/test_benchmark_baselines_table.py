@@ -158,3 +158,29 @@ def test_bad_arguments_are_named(bt):
         bt.main(["run", "--recipe", "gt-state-mlp-cpu", "--tasks", "block-insertion", "--demos", "0"])
     with pytest.raises(SystemExit):
         bt.main(["run", "--recipe", "no-such-recipe", "--tasks", "block-insertion"])
+
+
+def test_act_runs_in_its_scope_only_and_a_rerun_reuses_it(bt, tmp_path, monkeypatch):
+    """LeRobot's ACT: its recipe's fields reach lerobot-train (the backbone from scratch as
+    ``null``), a rerun reuses the finished run (the saved ``None`` matches the recipe), a cell
+    outside its comparison is refused, and its rows appear only where it is compared."""
+    calls = _fake_scripts(bt, monkeypatch)
+    argv = ["run", "--recipe", "act-cpu", "--tasks", "block-insertion", "--demos", "10", "--workdir",
+            str(tmp_path / "w"), "--results", str(tmp_path / "r.json")]
+    bt.main(argv)
+    (train,) = [c for c in calls if c[0].endswith("lerobot-train")]
+    assert "--policy.type=act" in train and "--policy.pretrained_backbone_weights=null" in train
+    assert "--policy.chunk_size=1" in train and "--policy.use_vae=false" in train and "--batch_size=8" in train
+    n = len(calls)
+    bt.main(argv)
+    assert not any(c[0].endswith("lerobot-train") for c in calls[n:])
+    with pytest.raises(SystemExit):
+        bt.main([*argv[:4], "align-box-corner", *argv[5:]])
+    with pytest.raises(SystemExit):
+        bt.main([*argv[:6], "1", *argv[7:]])
+    data = bt.load(tmp_path / "r.json")
+    table = "\n".join(bt.comparison_table(data, {"recipes": {}, "cells": []}))
+    assert "| block-insertion (stochastic) | ACT (LeRobot) | - / - | 75.0 / - | - / - |" in table
+    assert "| align-box-corner (stochastic) | ACT (LeRobot)" not in table
+    assert ("ACT (LeRobot)", "place-red-in-green", "stochastic", 10) in bt.missing_cells(data)
+    assert ("ACT (LeRobot)", "block-insertion", "stochastic", 1) not in bt.missing_cells(data)
