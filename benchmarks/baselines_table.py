@@ -37,7 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import ravens_table as rt  # noqa: E402
 import sample_efficiency as se  # noqa: E402
 
-from lerobot_transporter.recipes import BASELINE_RECIPES, BaselineRecipe  # noqa: E402
+from lerobot_transporter.recipes import BASELINE_RECIPES, TABLE_RECIPE, BaselineRecipe  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results" / "baselines_table.json"
@@ -228,7 +228,7 @@ def scores(data: dict) -> dict[tuple[str, str, str, int], list[float]]:
     return out
 
 
-def transporter_scores(table: dict, recipe: str = "cpu-v1") -> dict[tuple[str, str, str, int], list[float]]:
+def transporter_scores(table: dict, recipe: str = TABLE_RECIPE) -> dict[tuple[str, str, str, int], list[float]]:
     """The Transporter's cells of the Ravens table (its demos are the stochastic oracle's)."""
     return {("Transporter", t, "stochastic", n): c.scores for (t, n), c in rt.cells(table, recipe).items()}
 
@@ -288,7 +288,7 @@ def block(data: dict, ravens: dict, detail: bool) -> str:
              "several training seeds read mean (min-max); \"-\": not run yet"
              + (f" ({len(missing)} of {len(missing_cells({'cells': []}))} baseline cells)." if missing else ".")
              + " Paper: Zeng et al. 2020, its baseline and translation-only tables. Transporter rows: recipe "
-             "`cpu-v1` of the Ravens table" + ("." if detail else "; only the tasks with a baseline cell run "
+             f"`{TABLE_RECIPE}` of the Ravens table" + ("." if detail else "; only the tasks with a baseline cell run "
              "(every row: [docs/baselines.md](docs/baselines.md#the-comparison))."), ""]  # fmt: skip
     table = comparison_table(data, ravens, only_run=not detail)
     lines += [*table, ""] if len(table) > 2 else ["No baseline cell has been run yet.", ""]

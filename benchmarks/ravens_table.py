@@ -33,7 +33,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from lerobot_transporter.recipes import RECIPES, Recipe
+from lerobot_transporter.recipes import RECIPES, TABLE_RECIPE, Recipe
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results" / "ravens_table.json"
@@ -261,7 +261,7 @@ def missing_cells(data: dict, recipe: str, demo_counts=(1, 10, 100)) -> list[tup
     return [(t, n) for t in (*TASKS, SIXDOF) for n in demo_counts if (t, n) not in table]
 
 
-def readme_block(data: dict, recipe: str = "cpu-v1") -> str:
+def readme_block(data: dict, recipe: str = TABLE_RECIPE) -> str:
     r = data["recipes"].get(recipe)
     missing = missing_cells(data, recipe)
     lines = [README_BEGIN, "",
@@ -470,7 +470,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="train and evaluate cells, merge them into the results file, regenerate tables")
-    run.add_argument("--recipe", default="cpu-v1", choices=sorted(RECIPES))
+    run.add_argument("--recipe", default=TABLE_RECIPE, choices=sorted(RECIPES))
     run.add_argument("--tasks", nargs="+", default=list(TASKS), choices=[*TASKS, SIXDOF], metavar="TASK")
     run.add_argument("--demos", nargs="+", type=int, default=[1, 10, 100])
     run.add_argument("--seeds", nargs="+", type=int, default=[1000],
@@ -501,7 +501,7 @@ def main(argv=None) -> None:
         write_tables(load())
     else:
         data = load()
-        for recipe in data["recipes"] or ["cpu-v1"]:
+        for recipe in data["recipes"] or [TABLE_RECIPE]:
             missing = missing_cells(data, recipe)
             print(f"{recipe}: {len(missing)} cells not run yet" + (": " if missing else "")
                   + ", ".join(f"{t} x{n}" for t, n in missing))

@@ -107,6 +107,11 @@ RECIPES = {
 }  # fmt: skip
 
 
+#: The Ravens table's recipe: the one every task's cells are run under, the README's table, the
+#: ``configs/cpu/`` configs and the Transporter rows of the baseline comparison.
+TABLE_RECIPE = "cpu-v1"
+
+
 @dataclass(frozen=True)
 class BaselineRecipe:
     """One training and evaluation recipe of a baseline policy (``benchmarks/baselines_table.py``):

@@ -22,7 +22,7 @@ import json
 from pathlib import Path
 
 from lerobot_transporter.envs import TASK_SHORT_NAMES, TASKS
-from lerobot_transporter.recipes import RECIPES, Recipe
+from lerobot_transporter.recipes import RECIPES, TABLE_RECIPE, Recipe
 
 #: Config name of each task (short names as in the paper's figures).
 CONFIG_NAMES = TASK_SHORT_NAMES
@@ -70,7 +70,7 @@ def configs() -> dict[str, dict]:
     out = {}
     for task in TASKS:
         out[f"configs/ravens_{CONFIG_NAMES[task]}.json"] = config_for(task)
-        out[f"configs/cpu/ravens_{CONFIG_NAMES[task]}.json"] = recipe_config_for(task, RECIPES["cpu-v1"])
+        out[f"configs/cpu/ravens_{CONFIG_NAMES[task]}.json"] = recipe_config_for(task, RECIPES[TABLE_RECIPE])
     return out
 
 

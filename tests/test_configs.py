@@ -34,10 +34,10 @@ def test_cpu_configs_carry_the_recipe_and_parse_as_lerobot_train_configs(make_co
     from lerobot.configs.train import TrainPipelineConfig
     from lerobot.utils.import_utils import register_third_party_plugins
 
-    from lerobot_transporter.recipes import RECIPES
+    from lerobot_transporter.recipes import RECIPES, TABLE_RECIPE
 
     register_third_party_plugins()
-    recipe = RECIPES["cpu-v1"]
+    recipe = RECIPES[TABLE_RECIPE]
     cfg = draccus.parse(TrainPipelineConfig, config_path=ROOT / "configs" / "cpu" / "ravens_kitting.json", args=[])
     assert (cfg.steps, cfg.batch_size, cfg.save_freq, cfg.env_eval_freq) == (recipe.steps, recipe.batch_size, 1000, 0)
     assert cfg.policy.width_divisor == recipe.width_divisor and cfg.policy.lr == recipe.lr
