@@ -306,7 +306,17 @@ def doc_page(data: dict) -> str:
              "2022, Table 9); CLIPort without language (Shridhar et al., CoRL 2021, Table 6, scored on its "
              "validation episodes, so optimistic against a separate test set). All of them report one run per "
              "cell.", "",
-             "How the CPU recipe was chosen: [docs/notes/cpu_recipe.md](../notes/cpu_recipe.md).", ""]  # fmt: skip
+             "How the CPU recipe was chosen: [docs/notes/cpu_recipe.md](../notes/cpu_recipe.md).", "",
+             ("1000 demos: no cell run yet; they come after the 30 cells at 1, 10 and 100. "
+              if not any(r["demos"] == 1000 for r in data.get("cells", [])) else "1000 demos: ")
+             + "Under a recipe the "
+             "training is the same fixed number of steps at any demo count, so what grows is the recording: "
+             "1000 episodes at the one-worker rates of [recording_speed.md](recording_speed.md) (camera "
+             "path) take about 15 minutes for block-insertion and align-box-corner, 40 minutes for "
+             "place-red-in-green, 1-1.4 hours for "
+             "towers-of-hanoi, stack-block-pyramid, assembling-kits and packing-boxes, and 2-4.5 hours for "
+             "manipulating-rope, sweeping-piles and palletizing-boxes, at 0.05-0.11 MB per frame on disk.",
+             ""]  # fmt: skip
     for name, r in data["recipes"].items():
         cmd = f"python benchmarks/ravens_table.py run --recipe {name} --tasks <task> --demos <n> --seeds <seed>"
         lines += [f"## Recipe `{name}`", "", r["description"] + ".", "", "```bash", cmd, "```", "",

@@ -162,3 +162,13 @@ def test_the_readme_lists_the_other_recipes_cells_under_the_main_table(rt):
     block = rt.readme_block(data)
     assert "- `cpu-v2` (cpu-v1 at 1/4 width): towers-of-hanoi x10 91.0 / 83.9." in block
     assert "`cpu-v1` (" not in block  # the main recipe is the table, not a bullet
+
+
+def test_the_page_says_no_1000_demo_cell_ran_until_one_has(rt):
+    recipe = rt.RECIPES["cpu-v1"]
+    data = rt.merge({"recipes": {}, "cells": []}, [_row("block-insertion", 10, 0.9)], recipe)
+    assert "1000 demos: no cell run yet" in rt.doc_page(data)
+    data = rt.merge(data, [_row("block-insertion", 1000, 0.99)], recipe)
+    page = rt.doc_page(data)
+    assert "no cell run yet" not in page and "| block-insertion | - / 100 / 100 (all) | 90.0 / 100" in page
+    assert "99.0 / 100 / 100 (all) |" in page
