@@ -5,6 +5,7 @@ crops, the unpadded pick FCN, and bfloat16 only where the hardware has it."""
 
 from __future__ import annotations
 
+import ctypes
 import os
 import warnings
 
@@ -358,3 +359,48 @@ def test_flush_denormal_is_switched_on_by_the_policy():
     if proc.stdout.strip() == "unsupported":
         pytest.skip("this CPU has no flush-to-zero mode")
     assert proc.stdout.strip().endswith("ok")
+
+
+class _FakeLibc:
+    """A stand-in C library recording its mallopt calls; ``accept`` is what mallopt returns."""
+
+    def __init__(self, accept=1):
+        self.calls, self.accept = [], accept
+
+    def mallopt(self, param, value):
+        self.calls.append((param.value, value.value))
+        return self.accept
+
+
+def test_keep_freed_memory_sets_the_three_malloc_parameters_once(monkeypatch):
+    from lerobot_transporter.policy import allocator
+
+    monkeypatch.setattr(allocator, "_applied", False)
+    libc = _FakeLibc()
+    assert allocator.keep_freed_memory(libc) is True
+    assert libc.calls == [(-3, 32 * 2**20), (-1, 2**31 - 1), (-2, 256 * 2**20)]
+    assert allocator.keep_freed_memory(libc) is True and len(libc.calls) == 3  # once per process
+    # a C library that rejects a value, or has no mallopt: reported, not raised
+    monkeypatch.setattr(allocator, "_applied", False)
+    assert allocator.keep_freed_memory(_FakeLibc(accept=0)) is False
+    assert allocator.keep_freed_memory(object()) is False
+
+
+def test_the_policy_applies_keep_freed_memory_only_when_asked(monkeypatch):
+    from lerobot_transporter.policy import modeling_transporter
+
+    called = []
+    monkeypatch.setattr(modeling_transporter, "keep_freed_memory", lambda: called.append(1) or True)
+    TransporterPolicy(tiny_config(keep_freed_memory=False))
+    assert called == []
+    TransporterPolicy(tiny_config())
+    assert called == [1]
+
+
+def test_glibc_accepts_the_settings():
+    from lerobot_transporter.policy import allocator
+
+    libc = allocator._libc()
+    if libc is None:
+        pytest.skip("not glibc")
+    assert all(libc.mallopt(ctypes.c_int(p), ctypes.c_int(v)) == 1 for p, v in allocator.SETTINGS)

@@ -76,6 +76,12 @@ class TransporterConfig(SingleStepAdamPolicyConfig, MapPolicyConfig, PreTrainedC
             True (default): the paper model's backward produces subnormals that this CPU class
             handles about 100x slower than normal floats, and a paper-size training step runs
             3.3x faster without them (docs/benchmarks/policy_speed.md).
+        keep_freed_memory: tune glibc ``malloc`` to keep freed memory for reuse instead of
+            returning each freed tensor to the kernel (``mallopt``: mmap threshold 32 MiB, trim
+            threshold 2 GiB, top pad 256 MiB; a process-wide setting, applied when the policy is
+            built; ``policy/allocator.py``) [-]. True (default): a 1/4-width training ran 4-17%
+            faster on an AMD EPYC core, with 3-7x fewer page faults and 1-6% more peak RSS (benchmarks/results/allocator_ab_amd_epyc_avx2.md). A no-op where the
+            C library is not glibc.
         inference_dtype: precision of the FCNs in ``select_action``: "float32" (default),
             "bfloat16" or "auto" (bfloat16 where the hardware has it natively, else float32).
             bfloat16 (autocast; the correlations stay float32) is 2-3x faster on CUDA and on
@@ -180,6 +186,7 @@ class TransporterConfig(SingleStepAdamPolicyConfig, MapPolicyConfig, PreTrainedC
     backbone: str = "resnet"
     group_order: int = 4
     flush_denormal: bool = True
+    keep_freed_memory: bool = True
     inference_dtype: str = "float32"
     test_time_rotations: int = 1
 

@@ -31,6 +31,7 @@ import torch.nn.functional as F
 from lerobot.policies.pretrained import PreTrainedPolicy
 from torch import Tensor
 
+from .allocator import keep_freed_memory
 from .augmentation import image_transform_matrix, perturb, transform_pixels, transform_yaw, warp_nearest
 from .configuration_transporter import ACTION_DIM, ACTION_KEY, TransporterConfig
 from .map_inputs import executed_frames
@@ -68,6 +69,8 @@ class TransporterPolicy(PreTrainedPolicy):
             if isinstance(module, ResNet43_8s):
                 module.checkpoint = config.activation_checkpointing
         self._flush_denormal()
+        if config.keep_freed_memory:
+            keep_freed_memory()
 
     def _build_equivariant(self, widths: tuple[int, ...]) -> None:
         """``backbone="equivariant"``: C_N group-CNN pick and transport (``policy/equivariant.py``)."""
