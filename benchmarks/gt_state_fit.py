@@ -48,15 +48,9 @@ def fit_errors(policy, split: dict, targets: dict) -> dict[str, float]:
     import torch
 
     from lerobot_transporter.baselines import state_labels as sl
-    from lerobot_transporter.baselines.mdn import mdn_mode
 
     cfg = policy.config
-    x = policy.features(split)
-    out = {}
-    for net, step in zip(policy.nets, cfg.step_targets):
-        y = mdn_mode(*net(x))
-        out.update({k: y[:, i] for i, k in enumerate(step)})
-        x = torch.cat([x, y], dim=-1)
+    out = policy.values_from_features(policy.features(split), "mode")
     pick = 1000 * torch.hypot(out["pick_x"] - targets["pick_x"], out["pick_y"] - targets["pick_y"])
     place = 1000 * torch.hypot(out["place_x"] - targets["place_x"], out["place_y"] - targets["place_y"])
     yaw = torch.rad2deg(sl.wrap((out["yaw"] - targets["yaw"]) / cfg.angle_scale)).abs()

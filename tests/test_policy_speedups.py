@@ -397,10 +397,16 @@ def test_the_policy_applies_keep_freed_memory_only_when_asked(monkeypatch):
     assert called == [1]
 
 
-def test_glibc_accepts_the_settings():
+def test_the_c_library_accepts_the_settings_or_is_left_alone(monkeypatch):
+    import platform
+
     from lerobot_transporter.policy import allocator
 
     libc = allocator._libc()
-    if libc is None:
-        pytest.skip("not glibc")
-    assert all(libc.mallopt(ctypes.c_int(p), ctypes.c_int(v)) == 1 for p, v in allocator.SETTINGS)
+    if platform.system() == "Linux" and platform.libc_ver()[0] == "glibc":
+        assert libc is not None
+        assert all(libc.mallopt(ctypes.c_int(p), ctypes.c_int(v)) == 1 for p, v in allocator.SETTINGS)
+    else:  # another C library: nothing is called, and the policy says so
+        assert libc is None
+        monkeypatch.setattr(allocator, "_applied", False)
+        assert allocator.keep_freed_memory() is False

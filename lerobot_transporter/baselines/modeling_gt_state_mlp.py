@@ -142,13 +142,18 @@ class GtStateMlpPolicy(PreTrainedPolicy):
     def predict_values(self, state: Tensor) -> dict[str, Tensor]:
         """(B, 14 N) state -> predicted target values (``state_labels.action_targets`` names),
         each MLP fed the state and the predictions before it."""
+        return self.values_from_features(self.features(sl.split_state(state)))
+
+    @torch.no_grad()
+    def values_from_features(self, x: Tensor, action_selection: str | None = None) -> dict[str, Tensor]:
+        """(B, D) object features -> predicted target values, each MLP fed the features and the
+        predictions before it; ``action_selection`` ("sample" or "mode") defaults to the config's."""
         cfg = self.config
-        x = self.features(sl.split_state(state))
+        selection = action_selection or cfg.action_selection
         values = {}
         for net, step in zip(self.nets, cfg.step_targets):
             out = net(x)
-            y = mdn_sample(*out, variance_power=cfg.sample_variance_power) if cfg.action_selection == "sample" \
-                else mdn_mode(*out)
+            y = mdn_sample(*out, variance_power=cfg.sample_variance_power) if selection == "sample" else mdn_mode(*out)
             values.update({k: y[:, i] for i, k in enumerate(step)})
             x = torch.cat([x, y], dim=-1)
         return values

@@ -80,8 +80,9 @@ class TransporterConfig(SingleStepAdamPolicyConfig, MapPolicyConfig, PreTrainedC
             returning each freed tensor to the kernel (``mallopt``: mmap threshold 32 MiB, trim
             threshold 2 GiB, top pad 256 MiB; a process-wide setting, applied when the policy is
             built; ``policy/allocator.py``) [-]. True (default): a 1/4-width training ran 4-17%
-            faster on an AMD EPYC core, with 3-7x fewer page faults and 1-6% more peak RSS (benchmarks/results/allocator_ab_amd_epyc_avx2.md). A no-op where the
-            C library is not glibc.
+            faster on an AMD EPYC core, with 3-7x fewer page faults and 1-6% more peak RSS
+            (benchmarks/results/allocator_ab_amd_epyc_avx2.md). A no-op where the C library is
+            not glibc.
         inference_dtype: precision of the FCNs in ``select_action``: "float32" (default),
             "bfloat16" or "auto" (bfloat16 where the hardware has it natively, else float32).
             bfloat16 (autocast; the correlations stay float32) is 2-3x faster on CUDA and on
