@@ -156,6 +156,18 @@ def merge(data: dict, rows: list[dict], recipe, key=cell_key, order=_task_order)
     return {"recipes": recipes, "cells": cells}
 
 
+def refresh_descriptions(data: dict, recipes: dict = RECIPES) -> dict:
+    """``data`` with each stored recipe's description taken from ``recipes`` where every other
+    stored field still matches: the description is prose, the other fields are what the cells ran
+    (a field added to ``Recipe`` after a cell ran is absent from its stored copy)."""
+    out = {**data, "recipes": dict(data.get("recipes", {}))}
+    for name, stored in out["recipes"].items():
+        now = recipes[name].as_json() if name in recipes else None
+        if now is not None and all(now.get(k) == v for k, v in stored.items() if k != "description"):
+            out["recipes"][name] = {**stored, "description": now["description"]}
+    return out
+
+
 def save(data: dict, path: Path = RESULTS) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".json.tmp")
@@ -505,7 +517,9 @@ def main(argv=None) -> None:
             ap.error(f"--demos: expected demonstration counts >= 1, got {bad}")
         run_cells(args)
     elif args.command == "table":
-        write_tables(load())
+        data = refresh_descriptions(load())
+        save(data)
+        write_tables(data)
     elif args.command == "analyse":
         analyse(load(), args.episodes)
         write_tables(load())

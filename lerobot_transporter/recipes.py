@@ -77,9 +77,10 @@ RECIPES = {
     "cpu-v1": Recipe(
         name="cpu-v1", steps=2000, eval_steps=(1000, 2000), batch_size=2, width_divisor=8, lr=3e-4,
         aug_rotation_std_deg=180.0, heightmap_source="orthographic",
-        description="1/8-width networks, 2000 steps at batch 2, Adam lr 3e-4, rotation augmentation std 180 deg, "
-                    "orthographic heightmaps; checkpoints 1000 and 2000 validated on 20 episodes (seeds 5000+), "
-                    "the best tested on 100 (seeds 1000+)"),
+        description="cpu-v2 at 1/8 width, the table's recipe until 2026-12-22: 1/8-width networks, 2000 steps "
+                    "at batch 2, Adam lr 3e-4, rotation augmentation std 180 deg, orthographic heightmaps; "
+                    "checkpoints 1000 and 2000 validated on 20 episodes (seeds 5000+), the best tested on 100 "
+                    "(seeds 1000+)"),
     # cpu-v1 with the rotation-equivariant backbone (C_4 group CNNs, docs/equivariant.md): the
     # side-by-side rows of the equivariant model against the paper's under the same budget.
     "cpu-v1-equi": Recipe(
@@ -89,15 +90,15 @@ RECIPES = {
                     "networks, 2000 steps at batch 2, Adam lr 3e-4, rotation augmentation std 180 deg, orthographic "
                     "heightmaps; checkpoints 1000 and 2000 validated on 20 episodes (seeds 5000+), the best tested "
                     "on 100 (seeds 1000+)"),
-    # cpu-v1 at 1/4 width: the multi-step recipe candidate. On towers-of-hanoi from 10 demos the
-    # 1/8-width cpu-v1 plateaued at 14.3 while 1/4 width validated 91.4 at step 2000
-    # (docs/notes/multi_step_failures.md); a step costs about 1.6x cpu-v1's, about two hours per cell.
+    # cpu-v1 at 1/4 width, the table's recipe since 2026-12-22 (TABLE_RECIPE). On towers-of-hanoi
+    # from 10 demos the 1/8-width cpu-v1 plateaued at 14.3 while 1/4 width validated 91.4 at step
+    # 2000 (docs/notes/multi_step_failures.md); a step costs about 1.6x cpu-v1's, 1-2 hours per cell.
     "cpu-v2": Recipe(
         name="cpu-v2", steps=2000, eval_steps=(1000, 2000), batch_size=2, width_divisor=4, lr=3e-4,
         aug_rotation_std_deg=180.0, heightmap_source="orthographic", run_tag="w4",
-        description="cpu-v1 at 1/4 width: 1/4-width networks, 2000 steps at batch 2, Adam lr 3e-4, rotation "
-                    "augmentation std 180 deg, orthographic heightmaps; checkpoints 1000 and 2000 validated on 20 "
-                    "episodes (seeds 5000+), the best tested on 100 (seeds 1000+)"),
+        description="1/4-width networks, 2000 steps at batch 2, Adam lr 3e-4, rotation augmentation std 180 deg, "
+                    "orthographic heightmaps; checkpoints 1000 and 2000 validated on 20 episodes (seeds 5000+), the "
+                    "best tested on 100 (seeds 1000+)"),
     # The paper's protocol (Ravens' train.py: 40k steps at batch 1, lr 1e-4, full-size networks).
     "paper": Recipe(
         name="paper", steps=40000, eval_steps=(1000, 2000, 5000, 10000, 20000, 40000), batch_size=1,
@@ -108,8 +109,9 @@ RECIPES = {
 
 
 #: The Ravens table's recipe: the one every task's cells are run under, the README's table, the
-#: ``configs/cpu/`` configs and the Transporter rows of the baseline comparison.
-TABLE_RECIPE = "cpu-v1"
+#: ``configs/cpu/`` configs and the Transporter rows of the baseline comparison. cpu-v2 replaced
+#: cpu-v1 on 2026-12-22 after the checks in docs/notes/cpu_recipe.md ("The decision").
+TABLE_RECIPE = "cpu-v2"
 
 
 @dataclass(frozen=True)
@@ -181,12 +183,13 @@ BASELINE_RECIPES = {
         name="conv-mlp-cpu", method="Conv. MLP", policy_type="conv_mlp", policy=(),
         steps=2000, eval_steps=(1000, 2000), batch_size=4,
         description=f"ConvMLP from scratch, 2000 steps at batch 4 (the paper: 20k), Adam 2e-4; {_CPU_EVAL}"),
-    # Form2Fit at the Transporter's CPU width (cpu-v1): 1/8-width ResNet43_8s FCNs, 2000 steps.
+    # Form2Fit at the Transporter's CPU width (the table recipe's): ResNet43_8s FCNs, 2000 steps.
     "form2fit-cpu": BaselineRecipe(
-        name="form2fit-cpu", method="Form2Fit", policy_type="form2fit", policy=(("width_divisor", 8),),
-        steps=2000, eval_steps=(1000, 2000), batch_size=2,
-        description=f"Form2Fit with 1/8-width ResNet43_8s FCNs (as cpu-v1), 2000 steps at batch 2, lr 1e-4 / "
-                    f"1e-5 (matching); {_CPU_EVAL}"),
+        name="form2fit-cpu", method="Form2Fit", policy_type="form2fit",
+        policy=(("width_divisor", RECIPES[TABLE_RECIPE].width_divisor),), steps=2000, eval_steps=(1000, 2000),
+        batch_size=2,
+        description=f"Form2Fit with 1/{RECIPES[TABLE_RECIPE].width_divisor}-width ResNet43_8s FCNs (as "
+                    f"{TABLE_RECIPE}), 2000 steps at batch 2, lr 1e-4 / 1e-5 (matching); {_CPU_EVAL}"),
     # LeRobot's own ACT (Zhao et al. 2023), the policy a LeRobot user would reach for, sized for
     # this CPU: the ResNet-18 backbone from scratch (torchvision's ImageNet weights need a
     # download), a 256-wide transformer with 2 encoder layers and no VAE, one action per
@@ -201,11 +204,15 @@ BASELINE_RECIPES = {
                     f"transformer width 256, 2 encoder layers, no VAE, chunk size 1, 2000 steps at batch 8, "
                     f"Adam lr 1e-4; {_CPU_EVAL}"),
     # The Transporter under the same runner, so its 2DoF rows (deterministic demos) sit beside the
-    # baselines': cpu-v1's settings exactly (its other rows come from the Ravens table).
-    "transporter-cpu-v1": BaselineRecipe(
-        name="transporter-cpu-v1", method="Transporter", policy_type="transporter",
-        policy=(("width_divisor", 8), ("lr", 3e-4), ("aug_rotation_std_deg", 180.0)),
-        steps=2000, eval_steps=(1000, 2000), batch_size=2,
-        description=f"the Transporter under recipe cpu-v1 (1/8 width, 2000 steps at batch 2, lr 3e-4, rotation "
-                    f"augmentation std 180 deg); {_CPU_EVAL}"),
+    # baselines': the table recipe's settings exactly (its other rows come from the Ravens table).
+    f"transporter-{TABLE_RECIPE}": BaselineRecipe(
+        name=f"transporter-{TABLE_RECIPE}", method="Transporter", policy_type="transporter",
+        policy=(("width_divisor", RECIPES[TABLE_RECIPE].width_divisor), ("lr", RECIPES[TABLE_RECIPE].lr),
+                ("aug_rotation_std_deg", RECIPES[TABLE_RECIPE].aug_rotation_std_deg)),
+        steps=RECIPES[TABLE_RECIPE].steps, eval_steps=RECIPES[TABLE_RECIPE].eval_steps,
+        batch_size=RECIPES[TABLE_RECIPE].batch_size,
+        description=f"the Transporter under recipe {TABLE_RECIPE} (1/{RECIPES[TABLE_RECIPE].width_divisor} width, "
+                    f"{RECIPES[TABLE_RECIPE].steps} steps at batch {RECIPES[TABLE_RECIPE].batch_size}, lr "
+                    f"{RECIPES[TABLE_RECIPE].lr:g}, rotation augmentation std {RECIPES[TABLE_RECIPE].aug_rotation_std_deg:g} "
+                    f"deg); {_CPU_EVAL}"),
 }  # fmt: skip

@@ -9,8 +9,8 @@ Each config trains the paper-size TransporterPolicy on the task's locally record
 during training. Use as ``lerobot-train --config_path=configs/ravens_<name>.json``; any field
 can be overridden on the command line (e.g. ``--batch_size=8 --dataset.root=...``).
 
-``configs/cpu/ravens_<name>.json`` is the same config with the ``cpu-v1`` recipe of
-``lerobot_transporter.recipes`` applied (the Ravens table's: 1/8-width networks, 2000 steps at
+``configs/cpu/ravens_<name>.json`` is the same config with the ``cpu-v2`` recipe of
+``lerobot_transporter.recipes`` applied (the Ravens table's: 1/4-width networks, 2000 steps at
 batch 2, lr 3e-4, rotation augmentation std 180 deg, orthographic heightmaps, a checkpoint every
 1000 steps) and no evaluation during training (``lerobot-eval`` scores the checkpoints after).
 Record its demos with ``--heightmap-source orthographic``.

@@ -94,7 +94,7 @@ def test_image_baselines_train_on_the_ravens_tables_own_demos(bt, tmp_path, monk
     bt.main(["run", "--recipe", "form2fit-cpu", "--tasks", "block-insertion", "--demos", "1", "--workdir",
              str(tmp_path / "w"), "--results", str(tmp_path / "r.json")])
     assert "--include-state" not in calls[0] and calls[0][calls[0].index("--root") + 1].endswith("block-insertion/demos")
-    assert "--policy.width_divisor=8" in calls[1]
+    assert "--policy.width_divisor=4" in calls[1]  # the table recipe's width (cpu-v2)
     assert not any("--env.include_state=true" in c for c in calls[2:])
 
 
@@ -124,7 +124,7 @@ def test_the_oracle_keeps_the_2dof_rows_apart_and_a_rerun_replaces_its_own_cell(
     data = bt.merge(data, [row("stochastic", 0.5, seed=1001)], recipe)
     got = sorted((r["oracle"], r["seed"], r["test"]) for r in data["cells"])
     assert got == [("deterministic", 1000, 1.0), ("stochastic", 1000, 0.4), ("stochastic", 1001, 0.5)]
-    assert data["recipes"]["form2fit-cpu"]["policy"] == {"width_divisor": 8}
+    assert data["recipes"]["form2fit-cpu"]["policy"] == {"width_divisor": 4}
     table = "\n".join(bt.comparison_table(data, {"recipes": {}, "cells": []}))
     assert "| block-insertion-translation (stochastic) | Form2Fit | - / 100 | 45.0 (40.0-50.0) / 30 | - / 45 |" in table
     assert "| block-insertion-translation (deterministic) | Form2Fit | - / 100 | 100.0 / 100 | - / 100 |" in table
