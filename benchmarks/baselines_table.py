@@ -13,7 +13,7 @@ Each finished cell is merged into ``benchmarks/results/baselines_table.json``; `
 regenerates the comparison in docs/baselines.md and README.md from that file, with the paper's
 numbers beside each cell and the Transporter's own cells (``ravens_table.json``) for reference.
 
-    python benchmarks/baselines_table.py run --recipe gt-state-mlp-cpu --tasks block-insertion --demos 1 10 100
+    python benchmarks/baselines_table.py run --recipe gt-state-mlp --tasks block-insertion --demos 1 10 100
     python benchmarks/baselines_table.py run --recipe conv-mlp-cpu --tasks block-insertion-translation \\
         --oracle deterministic --demos 1 10
     python benchmarks/baselines_table.py table     # regenerate the tables (no training)
@@ -220,10 +220,19 @@ def run_cells(args) -> None:
 # Tables
 
 
+def superseded(recipes: dict = BASELINE_RECIPES) -> dict[str, str]:
+    """Recipe name -> the newer recipe of the same method that replaces it in the comparison."""
+    return {name: r.superseded_by for name, r in recipes.items() if r.superseded_by}
+
+
 def scores(data: dict) -> dict[tuple[str, str, str, int], list[float]]:
-    """(method, task, oracle, demos) -> test scores x100, one per training seed."""
+    """(method, task, oracle, demos) -> test scores x100, one per training seed, of the current
+    recipes only (a superseded recipe's cells are listed in the run list, not compared)."""
     out: dict[tuple[str, str, str, int], list[float]] = {}
+    old = superseded()
     for r in data["cells"]:
+        if r["recipe"] in old:
+            continue
         out.setdefault((r["method"], r["task"], r["oracle"], r["demos"]), []).append(100 * r["test"])
     return out
 
@@ -293,7 +302,10 @@ def block(data: dict, ravens: dict, detail: bool) -> str:
     table = comparison_table(data, ravens, only_run=not detail)
     lines += [*table, ""] if len(table) > 2 else ["No baseline cell has been run yet.", ""]
     if detail:
-        lines += ["Recipes:", "", *(f"- `{name}`: {r['description']}." for name, r in sorted(recipes.items())), "",
+        old = superseded()
+        lines += ["Recipes:", "", *(f"- `{name}`: {r['description']}." + (
+                      f" Superseded by `{old[name]}`: its cells are in the run list below, not in the comparison."
+                      if name in old else "") for name, r in sorted(recipes.items())), "",
                   "Every run (command: `python benchmarks/baselines_table.py run --recipe <recipe> --tasks <task> "
                   "--oracle <oracle> --demos <n> --seeds <seed>`):", "", *detail_table(data), ""]  # fmt: skip
     return "\n".join([*lines, END])
@@ -337,6 +349,10 @@ def main(argv=None) -> None:
         if any(n < 1 for n in args.demos):
             ap.error(f"--demos: expected counts >= 1, got {args.demos}")
         method = BASELINE_RECIPES[args.recipe].method
+        newer = BASELINE_RECIPES[args.recipe].superseded_by
+        if newer:
+            print(f"baselines_table: recipe {args.recipe} is superseded by {newer}: its cells go to the run list "
+                  f"of docs/baselines.md, not to the comparison", file=sys.stderr)
         outside = [(t, n) for t in args.tasks for n in args.demos
                    if method in SCOPE and not in_scope(method, t, args.oracle, n)]
         if outside:

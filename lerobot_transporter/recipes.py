@@ -131,6 +131,8 @@ class BaselineRecipe:
     heightmap_source: str = "orthographic"
     val_episodes: int = 20
     test_episodes: int = 100
+    superseded_by: str = ""  # a newer recipe of the same method: this one's cells stay in the results
+    #                          file and its run list, and leave the comparison to the newer recipe's
     description: str = ""
 
     def __post_init__(self):
@@ -148,6 +150,15 @@ class BaselineRecipe:
         import math
 
         return math.gcd(*self.eval_steps)
+
+    def check_supersession(self, recipes: dict) -> None:
+        """``superseded_by`` names a recipe of ``recipes`` of the same method that is not itself superseded."""
+        if not self.superseded_by:
+            return
+        newer = recipes.get(self.superseded_by)
+        if newer is None or newer.method != self.method or newer.superseded_by:
+            raise ValueError(f"BaselineRecipe {self.name}: superseded_by must name a current recipe of the same "
+                             f"method ({self.method!r}), got {self.superseded_by!r}")
 
     def as_json(self) -> dict:
         """The recipe's fields as JSON values (tuples as lists, the policy fields as a dict)."""
@@ -167,14 +178,26 @@ _CPU_EVAL = "checkpoints validated on 20 episodes (seeds 5000+), the best tested
 
 BASELINE_RECIPES = {
     # The paper's GT-State MLPs (appendix "Additional Baseline Details"): MLP 128-128, dropout 0.1,
-    # 26 Gaussians, Adam 2e-4, batch 128, 40k steps. On the CPU the schedule is cut to 5000 steps.
+    # 26 Gaussians, Adam 2e-4, batch 128, 40k steps: the paper's schedule, about 10-30 minutes of
+    # one core here. At 5000 steps (the first recipes, below) the place yaw was not fitted even on
+    # the training frames (docs/baselines.md, "At the paper's 40,000 steps the yaw is fitted").
+    "gt-state-mlp": BaselineRecipe(
+        name="gt-state-mlp", method="GT-State MLP", policy_type="gt_state_mlp", policy=(("steps", 1),),
+        steps=40000, eval_steps=(20000, 40000), batch_size=128, include_state=True,
+        description=f"the paper's GT-State MLP at the paper's schedule, 40k steps at batch 128, Adam 2e-4; {_CPU_EVAL}"),
+    "gt-state-mlp-2step": BaselineRecipe(
+        name="gt-state-mlp-2step", method="GT-State MLP 2-Step", policy_type="gt_state_mlp",
+        policy=(("steps", 2),), steps=40000, eval_steps=(20000, 40000), batch_size=128, include_state=True,
+        description=f"the paper's 2-step GT-State MLP at the paper's schedule, 40k steps at batch 128, Adam 2e-4; "
+                    f"{_CPU_EVAL}"),
     "gt-state-mlp-cpu": BaselineRecipe(
         name="gt-state-mlp-cpu", method="GT-State MLP", policy_type="gt_state_mlp", policy=(("steps", 1),),
-        steps=5000, eval_steps=(2500, 5000), batch_size=128, include_state=True,
+        steps=5000, eval_steps=(2500, 5000), batch_size=128, include_state=True, superseded_by="gt-state-mlp",
         description=f"the paper's GT-State MLP, 5000 steps at batch 128 (the paper: 40k), Adam 2e-4; {_CPU_EVAL}"),
     "gt-state-mlp-2step-cpu": BaselineRecipe(
         name="gt-state-mlp-2step-cpu", method="GT-State MLP 2-Step", policy_type="gt_state_mlp",
         policy=(("steps", 2),), steps=5000, eval_steps=(2500, 5000), batch_size=128, include_state=True,
+        superseded_by="gt-state-mlp-2step",
         description=f"the paper's 2-step GT-State MLP, 5000 steps at batch 128 (the paper: 40k), Adam 2e-4; {_CPU_EVAL}"),
     # ConvMLP: the paper trains 20k steps at batch 4, Adam 2e-4. Its two 5x5 layers of 64
     # channels on the 160 x 80 map make a batch-4 step about 1.8 s on one AMD EPYC core, so the
@@ -216,3 +239,7 @@ BASELINE_RECIPES = {
                     f"{RECIPES[TABLE_RECIPE].lr:g}, rotation augmentation std {RECIPES[TABLE_RECIPE].aug_rotation_std_deg:g} "
                     f"deg); {_CPU_EVAL}"),
 }  # fmt: skip
+
+for _r in BASELINE_RECIPES.values():
+    _r.check_supersession(BASELINE_RECIPES)
+del _r

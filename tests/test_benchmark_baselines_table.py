@@ -66,10 +66,11 @@ def _progs(calls):
 def test_a_state_cell_records_state_trains_the_recipe_and_evaluates_with_the_envs_state(bt, tmp_path, monkeypatch):
     calls = _fake_scripts(bt, monkeypatch)
     results = tmp_path / "r.json"
-    argv = ["run", "--recipe", "gt-state-mlp-cpu", "--tasks", "block-insertion", "--demos", "10", "--workdir",
+    argv = ["run", "--recipe", "gt-state-mlp", "--tasks", "block-insertion", "--demos", "10", "--workdir",
             str(tmp_path / "w"), "--results", str(results)]
     bt.main(argv)
-    recipe = bt.BASELINE_RECIPES["gt-state-mlp-cpu"]
+    recipe = bt.BASELINE_RECIPES["gt-state-mlp"]
+    assert recipe.steps == 40000  # the paper's schedule
     assert _progs(calls) == ["ravens-record", "lerobot-train"] + ["lerobot-eval"] * (len(recipe.eval_steps) + 1)
     assert "--include-state" in calls[0] and "--no-maps" in calls[0] and calls[0][calls[0].index("--root") + 1].endswith("block-insertion/demos_state")
     train = calls[1]
@@ -82,7 +83,7 @@ def test_a_state_cell_records_state_trains_the_recipe_and_evaluates_with_the_env
     (cell,) = bt.load(results)["cells"]
     assert (cell["method"], cell["oracle"], cell["demos"], cell["test"], cell["test_completion"]) == (
         "GT-State MLP", "stochastic", 10, 0.75, 0.75)
-    assert cell["command"].endswith("--recipe gt-state-mlp-cpu --tasks block-insertion --oracle stochastic --demos 10 --seeds 1000")
+    assert cell["command"].endswith("--recipe gt-state-mlp --tasks block-insertion --oracle stochastic --demos 10 --seeds 1000")
     # a rerun reuses the finished run and its evaluations: only the (idempotent) recording runs
     calls.clear()
     bt.main(argv)
@@ -128,6 +129,27 @@ def test_the_oracle_keeps_the_2dof_rows_apart_and_a_rerun_replaces_its_own_cell(
     table = "\n".join(bt.comparison_table(data, {"recipes": {}, "cells": []}))
     assert "| block-insertion-translation (stochastic) | Form2Fit | - / 100 | 45.0 (40.0-50.0) / 30 | - / 45 |" in table
     assert "| block-insertion-translation (deterministic) | Form2Fit | - / 100 | 100.0 / 100 | - / 100 |" in table
+
+
+def test_a_superseded_recipes_cells_are_listed_but_leave_the_comparison_to_the_newer_recipe(bt):
+    old, new = bt.BASELINE_RECIPES["gt-state-mlp-cpu"], bt.BASELINE_RECIPES["gt-state-mlp"]
+    assert old.superseded_by == new.name and old.method == new.method
+
+    def row(recipe, demos, test):
+        return {"recipe": recipe.name, "method": recipe.method, "task": "block-insertion", "oracle": "stochastic",
+                "demos": demos, "seed": 1000, "test": test}
+
+    data = bt.merge({"recipes": {}, "cells": []}, [row(old, 10, 0.14), row(old, 100, 0.25)], old)
+    data = bt.merge(data, [row(new, 100, 0.84)], new)
+    none = {"recipes": {}, "cells": []}
+    assert "| block-insertion (stochastic) | GT-State MLP | - / 4 | - / 52 | 84.0 / 96 |" in bt.comparison_table(data, none)
+    assert ("GT-State MLP", "block-insertion", "stochastic", 10) in bt.missing_cells(data)
+    doc = bt.block(data, none, detail=True)
+    assert "| gt-state-mlp-cpu | block-insertion | stochastic | 10 | 1000 | 14.0 |" in doc
+    assert "Superseded by `gt-state-mlp`: its cells are in the run list below, not in the comparison." in doc
+    with pytest.raises(ValueError, match="superseded_by must name a current recipe of the same method"):
+        bt.BaselineRecipe(name="x", method="Conv. MLP", policy_type="conv_mlp", policy=(), steps=2, eval_steps=(2,),
+                          batch_size=1, superseded_by="gt-state-mlp").check_supersession(bt.BASELINE_RECIPES)
 
 
 def test_tables_replace_only_their_block_and_a_missing_marker_is_named(bt, tmp_path):
