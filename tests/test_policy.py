@@ -121,6 +121,28 @@ def test_validate_features_errors_name_the_feature(kw, match):
         cfg.validate_features()
 
 
+@pytest.mark.parametrize("kw, match", [
+    (dict(height_unit="cm"), "height_unit: expected 'mm' or 'm'"),
+    (dict(bounds=(0.25, 0.75)), "bounds: expected 6 numbers"),
+    (dict(pixel_size=0.0), "pixel_size: expected metres > 0"),
+    (dict(pixel_size=0.0031), "323x161 image; .* needs both sides multiples of 8"),
+])
+def test_every_map_policy_checks_its_map_fields_with_one_message(kw, match):
+    """The Transporter, ConvMLP and Form2Fit share the map fields' checks (map_inputs.MapPolicyConfig);
+    ConvMLP's strided layers need no multiple of 8, only sides >= 16."""
+    from lerobot_transporter.baselines.configuration_conv_mlp import ConvMlpConfig
+    from lerobot_transporter.baselines.configuration_form2fit import Form2FitConfig
+
+    for cls in (TransporterConfig, Form2FitConfig, ConvMlpConfig):
+        if cls is ConvMlpConfig and "pixel_size" in kw and kw["pixel_size"] > 0:
+            cls(device="cpu", **kw)  # 323 x 161 is fine for ConvMLP
+            with pytest.raises(ValueError, match="20x10 image; conv_mlp needs both sides >= 16"):
+                cls(device="cpu", pixel_size=0.05)
+            continue
+        with pytest.raises(ValueError, match=match):
+            cls(device="cpu", **kw)
+
+
 def test_validate_features_accepts_env_layout():
     inp, out = _feats(height=(320, 160))
     inp["observation.heightmap"] = PolicyFeature(type=FeatureType.STATE, shape=(320, 160))

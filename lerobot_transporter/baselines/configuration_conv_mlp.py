@@ -110,16 +110,7 @@ class ConvMlpConfig(SingleStepAdamPolicyConfig, MapPolicyConfig, PreTrainedConfi
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.height_unit not in ("mm", "m"):
-            raise ValueError(f"height_unit: expected 'mm' or 'm', got {self.height_unit!r}")
-        if len(self.bounds) != 6:
-            raise ValueError(f"bounds: expected 6 numbers (x_min, x_max, y_min, y_max, z_min, z_max), got {self.bounds}")
-        if not self.pixel_size > 0:
-            raise ValueError(f"pixel_size: expected metres > 0, got {self.pixel_size}")
-        h, w = self.image_shape
-        if min(h, w) < 16:
-            raise ValueError(f"bounds/pixel_size give a {h}x{w} image; ConvMLP needs both sides >= 16 "
-                             "(7x7 stride-2 layer, then two 5x5 layers)")
+        self.check_map_fields(multiple_of=1, min_side=16, why="7x7 stride-2 layer, then two 5x5 layers")
         if len(self.conv_channels) != 3 or any(int(c) < 1 for c in self.conv_channels):
             raise ValueError(f"conv_channels: expected three positive channel counts, got {self.conv_channels}")
         check_mdn_head_fields(self)

@@ -93,13 +93,7 @@ class Form2FitConfig(SingleStepAdamPolicyConfig, MapPolicyConfig, PreTrainedConf
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.height_unit not in ("mm", "m"):
-            raise ValueError(f"height_unit: expected 'mm' or 'm', got {self.height_unit!r}")
-        if len(self.bounds) != 6:
-            raise ValueError(f"bounds: expected 6 numbers (x_min, x_max, y_min, y_max, z_min, z_max), got {self.bounds}")
-        h, w = self.image_shape
-        if h % 8 or w % 8 or min(h, w) < 8:
-            raise ValueError(f"bounds/pixel_size give a {h}x{w} image; both sides must be multiples of 8")
+        self.check_map_fields(multiple_of=8, min_side=8, why="ResNet43_8s works at 1/8 resolution")
         for name in ("n_rotations", "descriptor_dim", "width_divisor", "num_negatives"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:

@@ -226,8 +226,7 @@ class TransporterConfig(SingleStepAdamPolicyConfig, MapPolicyConfig, PreTrainedC
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.height_unit not in ("mm", "m"):
-            raise ValueError(f"height_unit: expected 'mm' or 'm', got {self.height_unit!r}")
+        self.check_map_fields(multiple_of=8, why="ResNet43_8s works at 1/8 resolution")
         if self.correlation not in ("fft", "grouped", "reference"):
             raise ValueError(f"correlation: expected 'fft', 'grouped' or 'reference', got {self.correlation!r}")
         if self.attention_padding not in ("square", "none"):
@@ -280,11 +279,6 @@ class TransporterConfig(SingleStepAdamPolicyConfig, MapPolicyConfig, PreTrainedC
                              f"({self.n_rotations}), got {self.se3_rotation_window}")
         if self.width_divisor < 1:
             raise ValueError(f"width_divisor: expected >= 1, got {self.width_divisor}")
-        if len(self.bounds) != 6:
-            raise ValueError(f"bounds: expected 6 numbers (x_min, x_max, y_min, y_max, z_min, z_max), got {self.bounds}")
-        h, w = self.image_shape
-        if h % 8 or w % 8:
-            raise ValueError(f"bounds/pixel_size give a {h}x{w} image; both sides must be multiples of 8")
 
     # ---- derived -------------------------------------------------------------------
 

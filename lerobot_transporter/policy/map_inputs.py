@@ -33,6 +33,23 @@ class MapPolicyConfig:
         b = self.bounds
         return [[b[0], b[1]], [b[2], b[3]], [b[4], b[5]]]
 
+    def check_map_fields(self, *, multiple_of: int = 8, min_side: int = 1, why: str = "") -> None:
+        """The ``__post_init__`` checks of the map fields: ``height_unit``, ``bounds``,
+        ``pixel_size``, and the image they give (both sides multiples of ``multiple_of`` and at
+        least ``min_side``; ``why`` says which layers need it)."""
+        if self.height_unit not in ("mm", "m"):
+            raise ValueError(f"height_unit: expected 'mm' or 'm', got {self.height_unit!r}")
+        if len(self.bounds) != 6:
+            raise ValueError(f"bounds: expected 6 numbers (x_min, x_max, y_min, y_max, z_min, z_max), got {self.bounds}")
+        if not self.pixel_size > 0:
+            raise ValueError(f"pixel_size: expected metres > 0, got {self.pixel_size}")
+        h, w = self.image_shape
+        if h % multiple_of or w % multiple_of or min(h, w) < min_side:
+            need = " and ".join([*([f"multiples of {multiple_of}"] if multiple_of > 1 else []),
+                                 *([f">= {min_side}"] if min_side > 1 else [])])
+            raise ValueError(f"bounds/pixel_size give a {h}x{w} image; {self.type} needs both sides {need}"
+                             + (f" ({why})" if why else ""))
+
     def validate_features(self) -> None:
         """Check the two maps and the action; empty feature dicts (a config built by hand) get the
         defaults."""
