@@ -143,6 +143,16 @@ def test_every_map_policy_checks_its_map_fields_with_one_message(kw, match):
             cls(device="cpu", **kw)
 
 
+def test_a_batch_action_of_the_wrong_shape_is_refused_naming_the_policy_and_the_layout():
+    from lerobot_transporter.policy.map_inputs import action_from_batch
+
+    assert action_from_batch({"action": torch.zeros(2, 1, 14)}, "conv_mlp", 2).shape == (2, 14)
+    with pytest.raises(KeyError, match="conv_mlp: the batch has no 'action'"):
+        action_from_batch({"observation.heightmap": torch.zeros(2)}, "conv_mlp", 2)
+    with pytest.raises(ValueError, match=r"form2fit: 'action' has shape \(2, 7\); expected \(2, 14\) \(pick xyz"):
+        action_from_batch({"action": torch.zeros(2, 7)}, "form2fit", 2)
+
+
 def test_validate_features_accepts_env_layout():
     inp, out = _feats(height=(320, 160))
     inp["observation.heightmap"] = PolicyFeature(type=FeatureType.STATE, shape=(320, 160))

@@ -25,9 +25,8 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from torch import Tensor, nn
 
 from ..policy.augmentation import sample_perturbation, transform_yaw, warp_nearest
-from ..policy.map_inputs import executed_frames, maps_from_batch
+from ..policy.map_inputs import action_from_batch, executed_frames, maps_from_batch
 from ..policy.preprocessing import COLOR_MEAN, COLOR_STD
-from ..schema import ACTION_DIM, FEATURE_ACTION
 from . import state_labels as sl
 from .configuration_conv_mlp import ConvMlpConfig
 from .mdn import MdnMlp, mdn_mode, mdn_nll, mdn_sample
@@ -136,13 +135,7 @@ class ConvMlpPolicy(PreTrainedPolicy):
         cfg = self.config
         color, height = self.inputs(batch)
         B = color.shape[0]
-        if FEATURE_ACTION not in batch:
-            raise KeyError(f"conv_mlp: the batch has no '{FEATURE_ACTION}' (keys: {sorted(batch)})")
-        action = torch.as_tensor(batch[FEATURE_ACTION]).to(color)
-        if action.numel() != B * ACTION_DIM:
-            raise ValueError(f"conv_mlp: '{FEATURE_ACTION}' has shape {tuple(action.shape)}; expected "
-                             f"({B}, {ACTION_DIM}) (pick xyz + quat xyzw, place xyz + quat xyzw)")
-        action = action.reshape(B, ACTION_DIM)
+        action = action_from_batch(batch, "conv_mlp", B).to(color)
         keep = executed_frames(batch, cfg.done_key, B, self._device())
         n_keep = int(keep.sum())
         if n_keep == 0:

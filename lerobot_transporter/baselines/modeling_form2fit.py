@@ -29,11 +29,10 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from torch import Tensor
 
 from ..policy.augmentation import perturb
-from ..policy.map_inputs import executed_frames, maps_from_batch
+from ..policy.map_inputs import action_from_batch, executed_frames, maps_from_batch
 from ..policy.networks import Attention, ResNet43_8s, scaled_widths
 from ..policy.preprocessing import pad_and_normalize
 from ..policy.se2_labels import action_to_labels, labels_to_action
-from ..schema import ACTION_DIM, FEATURE_ACTION
 from .configuration_form2fit import Form2FitConfig
 
 
@@ -161,14 +160,9 @@ class Form2FitPolicy(PreTrainedPolicy):
         cfg = self.config
         raw, _ = self.inputs(batch)
         B = raw.shape[0]
-        if FEATURE_ACTION not in batch:
-            raise KeyError(f"form2fit: the batch has no '{FEATURE_ACTION}' (keys: {sorted(batch)})")
-        action = torch.as_tensor(batch[FEATURE_ACTION])
-        if action.numel() != B * ACTION_DIM:
-            raise ValueError(f"form2fit: '{FEATURE_ACTION}' has shape {tuple(action.shape)}; expected "
-                             f"({B}, {ACTION_DIM}) (pick xyz + quat xyzw, place xyz + quat xyzw)")
+        action = action_from_batch(batch, "form2fit", B)
         h, w = cfg.image_shape
-        p0, p1, rot = action_to_labels(action.reshape(B, ACTION_DIM).detach().cpu(), cfg.bounds_array, cfg.pixel_size,
+        p0, p1, rot = action_to_labels(action.detach().cpu(), cfg.bounds_array, cfg.pixel_size,
                                        (h, w), cfg.n_rotations)
         keep = executed_frames(batch, cfg.done_key, B, raw.device)
         n_keep = int(keep.sum())

@@ -18,8 +18,7 @@ import torch
 from lerobot.policies.pretrained import PreTrainedPolicy
 from torch import Tensor, nn
 
-from ..policy.map_inputs import executed_frames
-from ..schema import ACTION_DIM, FEATURE_ACTION
+from ..policy.map_inputs import action_from_batch, executed_frames
 from . import state_labels as sl
 from .configuration_gt_state_mlp import MISSING_STATE_HINT, GtStateMlpConfig
 from .mdn import MdnMlp, mdn_mode, mdn_nll, mdn_sample
@@ -98,13 +97,7 @@ class GtStateMlpPolicy(PreTrainedPolicy):
         cfg = self.config
         state = self.state(batch)
         B = state.shape[0]
-        if FEATURE_ACTION not in batch:
-            raise KeyError(f"gt_state_mlp: the batch has no '{FEATURE_ACTION}' (keys: {sorted(batch)})")
-        action = torch.as_tensor(batch[FEATURE_ACTION]).to(state)
-        if action.numel() != B * ACTION_DIM:
-            raise ValueError(f"gt_state_mlp: '{FEATURE_ACTION}' has shape {tuple(action.shape)}; expected "
-                             f"({B}, {ACTION_DIM}) (pick xyz + quat xyzw, place xyz + quat xyzw)")
-        action = action.reshape(B, ACTION_DIM)
+        action = action_from_batch(batch, "gt_state_mlp", B).to(state)
         keep = executed_frames(batch, cfg.done_key, B, self._device())
         n_keep = int(keep.sum())
         names = [f"loss_step{i + 1}" for i in range(len(self.nets))]

@@ -106,6 +106,18 @@ def maps_from_batch(config, batch: dict[str, Tensor], device) -> tuple[Tensor, T
     return color.to(device), height.to(device)
 
 
+def action_from_batch(batch: dict[str, Tensor], who: str, batch_size: int) -> Tensor:
+    """The batch's action as (B, 14) (``schema`` layout); raises naming ``who`` (the policy type),
+    the feature and the shape expected."""
+    if FEATURE_ACTION not in batch:
+        raise KeyError(f"{who}: the batch has no '{FEATURE_ACTION}' (keys: {sorted(batch)})")
+    action = torch.as_tensor(batch[FEATURE_ACTION])
+    if action.numel() != batch_size * ACTION_DIM:
+        raise ValueError(f"{who}: '{FEATURE_ACTION}' has shape {tuple(action.shape)}; expected "
+                         f"({batch_size}, {ACTION_DIM}) (pick xyz + quat xyzw, place xyz + quat xyzw)")
+    return action.reshape(batch_size, ACTION_DIM)
+
+
 def executed_frames(batch: dict[str, Tensor], done_key: str, batch_size: int, device) -> Tensor:
     """Bool (B,): True for frames whose action was executed, False for an episode's final
     observation (flagged ``done_key``; no action was taken from it). ``done_key`` "": all True."""
