@@ -112,6 +112,7 @@ RECIPES = {
 #: ``configs/cpu/`` configs and the Transporter rows of the baseline comparison. cpu-v2 replaced
 #: cpu-v1 on 2026-12-22 after the checks in docs/notes/cpu_recipe.md ("The decision").
 TABLE_RECIPE = "cpu-v2"
+_TABLE = RECIPES[TABLE_RECIPE]
 
 
 @dataclass(frozen=True)
@@ -178,8 +179,8 @@ _CPU_EVAL = "checkpoints validated on 20 episodes (seeds 5000+), the best tested
 
 BASELINE_RECIPES = {
     # The paper's GT-State MLPs (appendix "Additional Baseline Details"): MLP 128-128, dropout 0.1,
-    # 26 Gaussians, Adam 2e-4, batch 128, 40k steps: the paper's schedule, about 10-30 minutes of
-    # one core here. At 5000 steps (the first recipes, below) the place yaw was not fitted even on
+    # 26 Gaussians, Adam 2e-4, batch 128, 40k steps: the paper's schedule, 4-27 minutes of one
+    # core here (1-100 demos). At 5000 steps (the first recipes, below) the place yaw was not fitted even on
     # the training frames (docs/baselines.md, "At the paper's 40,000 steps the yaw is fitted").
     "gt-state-mlp": BaselineRecipe(
         name="gt-state-mlp", method="GT-State MLP", policy_type="gt_state_mlp", policy=(("steps", 1),),
@@ -209,9 +210,8 @@ BASELINE_RECIPES = {
     # Form2Fit at the Transporter's CPU width (the table recipe's): ResNet43_8s FCNs, 2000 steps.
     "form2fit-cpu": BaselineRecipe(
         name="form2fit-cpu", method="Form2Fit", policy_type="form2fit",
-        policy=(("width_divisor", RECIPES[TABLE_RECIPE].width_divisor),), steps=2000, eval_steps=(1000, 2000),
-        batch_size=2,
-        description=f"Form2Fit with 1/{RECIPES[TABLE_RECIPE].width_divisor}-width ResNet43_8s FCNs (as "
+        policy=(("width_divisor", _TABLE.width_divisor),), steps=2000, eval_steps=(1000, 2000), batch_size=2,
+        description=f"Form2Fit with 1/{_TABLE.width_divisor}-width ResNet43_8s FCNs (as "
                     f"{TABLE_RECIPE}), 2000 steps at batch 2, lr 1e-4 / 1e-5 (matching); {_CPU_EVAL}"),
     # LeRobot's own ACT (Zhao et al. 2023), the policy a LeRobot user would reach for, sized for
     # this CPU: the ResNet-18 backbone from scratch (torchvision's ImageNet weights need a
@@ -230,14 +230,12 @@ BASELINE_RECIPES = {
     # baselines': the table recipe's settings exactly (its other rows come from the Ravens table).
     f"transporter-{TABLE_RECIPE}": BaselineRecipe(
         name=f"transporter-{TABLE_RECIPE}", method="Transporter", policy_type="transporter",
-        policy=(("width_divisor", RECIPES[TABLE_RECIPE].width_divisor), ("lr", RECIPES[TABLE_RECIPE].lr),
-                ("aug_rotation_std_deg", RECIPES[TABLE_RECIPE].aug_rotation_std_deg)),
-        steps=RECIPES[TABLE_RECIPE].steps, eval_steps=RECIPES[TABLE_RECIPE].eval_steps,
-        batch_size=RECIPES[TABLE_RECIPE].batch_size,
-        description=f"the Transporter under recipe {TABLE_RECIPE} (1/{RECIPES[TABLE_RECIPE].width_divisor} width, "
-                    f"{RECIPES[TABLE_RECIPE].steps} steps at batch {RECIPES[TABLE_RECIPE].batch_size}, lr "
-                    f"{RECIPES[TABLE_RECIPE].lr:g}, rotation augmentation std {RECIPES[TABLE_RECIPE].aug_rotation_std_deg:g} "
-                    f"deg); {_CPU_EVAL}"),
+        policy=(("width_divisor", _TABLE.width_divisor), ("lr", _TABLE.lr),
+                ("aug_rotation_std_deg", _TABLE.aug_rotation_std_deg)),
+        steps=_TABLE.steps, eval_steps=_TABLE.eval_steps, batch_size=_TABLE.batch_size,
+        description=f"the Transporter under recipe {TABLE_RECIPE} (1/{_TABLE.width_divisor} width, {_TABLE.steps} "
+                    f"steps at batch {_TABLE.batch_size}, lr {_TABLE.lr:g}, rotation augmentation std "
+                    f"{_TABLE.aug_rotation_std_deg:g} deg); {_CPU_EVAL}"),
 }  # fmt: skip
 
 for _r in BASELINE_RECIPES.values():
