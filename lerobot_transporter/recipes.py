@@ -99,6 +99,16 @@ RECIPES = {
         description="1/4-width networks, 2000 steps at batch 2, Adam lr 3e-4, rotation augmentation std 180 deg, "
                     "orthographic heightmaps; checkpoints 1000 and 2000 validated on 20 episodes (seeds 5000+), the "
                     "best tested on 100 (seeds 1000+)"),
+    # cpu-v2 with the rotation-equivariant backbone: the side-by-side rows of the equivariant
+    # issue against the table's own cells (same width divisor, schedule and evaluation).
+    "cpu-v2-equi": Recipe(
+        name="cpu-v2-equi", steps=2000, eval_steps=(1000, 2000), batch_size=2, width_divisor=4, lr=3e-4,
+        aug_rotation_std_deg=180.0, heightmap_source="orthographic", backbone="equivariant", group_order=4,
+        run_tag="w4",
+        description="cpu-v2 with backbone=equivariant (C_4 group CNNs, the query run once per pick): 1/4-width "
+                    "networks, 2000 steps at batch 2, Adam lr 3e-4, rotation augmentation std 180 deg, orthographic "
+                    "heightmaps; checkpoints 1000 and 2000 validated on 20 episodes (seeds 5000+), the best tested "
+                    "on 100 (seeds 1000+)"),
     # The paper's protocol (Ravens' train.py: 40k steps at batch 1, lr 1e-4, full-size networks).
     "paper": Recipe(
         name="paper", steps=40000, eval_steps=(1000, 2000, 5000, 10000, 20000, 40000), batch_size=1,

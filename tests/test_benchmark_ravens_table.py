@@ -147,12 +147,12 @@ def test_recipes_that_differ_in_width_train_in_their_own_run_directories(rt, tmp
     refuses a finished run with other settings, so a shared one would block the second recipe."""
     se = load_benchmark("sample_efficiency")
     dirs = {}
-    for name in ("cpu-v1", "cpu-v2", "cpu-v1-equi"):
+    for name in ("cpu-v1", "cpu-v2", "cpu-v1-equi", "cpu-v2-equi"):
         args = se.build_parser().parse_args(["--tasks", "towers-of-hanoi", "--demos", "10", "--workdir", str(tmp_path),
                                              *rt.sample_efficiency_flags(rt.RECIPES[name])])
         assert args.width_divisor == rt.RECIPES[name].width_divisor
         dirs[name] = se._run_dir(args, "towers-of-hanoi", 10)
-    assert len(set(dirs.values())) == 3
+    assert len(set(dirs.values())) == 4
     assert dirs["cpu-v2"].name == "n10_rot180_w4" and dirs["cpu-v1"].name == "n10_rot180"
 
 

@@ -61,16 +61,18 @@ def test_a_recipe_with_checkpoints_beyond_its_schedule_is_refused():
                aug_rotation_std_deg=60.0, heightmap_source="orthographic", backbone="vit")
 
 
-def test_the_equivariant_recipe_is_cpu_v1_with_the_equivariant_backbone():
-    """cpu-v1-equi differs from cpu-v1 in the backbone only, and says so to lerobot-train and to
-    benchmarks/sample_efficiency.py; cpu-v1 passes no backbone field (the paper model's default)."""
+@pytest.mark.parametrize("plain_name", ["cpu-v1", "cpu-v2"])
+def test_the_equivariant_recipes_are_the_plain_ones_with_the_equivariant_backbone(plain_name):
+    """cpu-v1-equi / cpu-v2-equi differ from cpu-v1 / cpu-v2 in the backbone only, and say so to
+    lerobot-train and to benchmarks/sample_efficiency.py; the plain recipes pass no backbone field
+    (the paper model's default)."""
     from dataclasses import asdict
 
     from lerobot_transporter.recipes import RECIPES
 
     from _helpers import load_benchmark
 
-    plain, equi = RECIPES["cpu-v1"], RECIPES["cpu-v1-equi"]
+    plain, equi = RECIPES[plain_name], RECIPES[f"{plain_name}-equi"]
     differ = {k for k, v in asdict(plain).items() if asdict(equi)[k] != v}
     assert differ == {"name", "description", "backbone"}
     assert "policy.backbone" not in plain.train_overrides()
@@ -78,5 +80,6 @@ def test_the_equivariant_recipe_is_cpu_v1_with_the_equivariant_backbone():
                                       "policy.group_order": 4}
     rt = load_benchmark("ravens_table")
     flags = rt.sample_efficiency_flags(equi)
-    assert flags[:len(rt.sample_efficiency_flags(plain))] == rt.sample_efficiency_flags(plain)
-    assert flags[-4:] == ["--backbone", "equivariant", "--group-order", "4"]
+    i = flags.index("--backbone")
+    assert flags[i:i + 4] == ["--backbone", "equivariant", "--group-order", "4"]
+    assert flags[:i] + flags[i + 4:] == rt.sample_efficiency_flags(plain)
