@@ -2,7 +2,7 @@
 
 The paper compares the Transporter with Form2Fit, ConvMLP, GT-State MLP and GT-State MLP 2-step
 on every task (its "Baseline comparisons" table) and on 2DoF block-insertion from deterministic
-against stochastic demonstrations (its translation-only table); beside them, LeRobot's ACT on
+against stochastic demonstrations (its translation-only table); beside them, LeRobot's ACT and Diffusion Policy on
 block-insertion and place-red-in-green from 10 and 100 demos. This script runs that comparison
 one cell at a time: for a baseline recipe (``lerobot_transporter.recipes.BASELINE_RECIPES``), a
 task, an oracle and a demo count it records the demos once (``ravens-record``, with
@@ -51,10 +51,13 @@ END = "<!-- baselines-table:end -->"
 ROWS = (("block-insertion", "stochastic"), ("place-red-in-green", "stochastic"), ("align-box-corner", "stochastic"),
         ("block-insertion-translation", "deterministic"), ("block-insertion-translation", "stochastic"))  # fmt: skip
 DEMO_COUNTS = (1, 10, 100)
-METHODS = ("Form2Fit", "Conv. MLP", "GT-State MLP", "GT-State MLP 2-Step", "ACT (LeRobot)")
-#: Methods compared on part of the grid only: (rows, demo counts). LeRobot's ACT, the policy a
-#: LeRobot user would try first, on block-insertion and place-red-in-green from 10 and 100 demos.
-SCOPE = {"ACT (LeRobot)": ((("block-insertion", "stochastic"), ("place-red-in-green", "stochastic")), (10, 100))}
+METHODS = ("Form2Fit", "Conv. MLP", "GT-State MLP", "GT-State MLP 2-Step", "ACT (LeRobot)",
+           "Diffusion Policy (LeRobot)")
+#: Methods compared on part of the grid only: (rows, demo counts). LeRobot's ACT and Diffusion
+#: Policy, what a LeRobot user would try first, on block-insertion and place-red-in-green from 10
+#: and 100 demos.
+_LEROBOT_SCOPE = ((("block-insertion", "stochastic"), ("place-red-in-green", "stochastic")), (10, 100))
+SCOPE = {"ACT (LeRobot)": _LEROBOT_SCOPE, "Diffusion Policy (LeRobot)": _LEROBOT_SCOPE}
 
 
 def in_scope(method: str, task: str, oracle: str, demos: int | None = None) -> bool:
@@ -160,7 +163,8 @@ def train_flags(recipe: BaselineRecipe, task: str, root: Path, n: int, seed: int
 def same_run(cfg: dict, recipe: BaselineRecipe, root: Path, n: int, seed: int) -> bool:
     """Whether a saved train_config.json is this cell's run (so it can be reused or continued)."""
     pol = cfg.get("policy", {})
-    return (pol.get("type") == recipe.policy_type and all(pol.get(k) == v for k, v in recipe.policy)
+    return (pol.get("type") == recipe.policy_type
+            and all(pol.get(k) == (list(v) if isinstance(v, tuple) else v) for k, v in recipe.policy)
             and cfg.get("batch_size") == recipe.batch_size and cfg.get("seed") == seed
             and cfg.get("dataset", {}).get("episodes") == list(range(n))
             and Path(cfg.get("dataset", {}).get("root", "")).resolve() == root.resolve())  # fmt: skip

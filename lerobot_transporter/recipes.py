@@ -180,6 +180,8 @@ class BaselineRecipe:
     def policy_flags(self) -> list[str]:
         """``--policy.type`` and the recipe's policy fields as lerobot-train flags."""
         def text(v):
+            if isinstance(v, tuple):
+                return "[" + ",".join(map(text, v)) + "]"
             return "null" if v is None else str(v).lower() if isinstance(v, bool) else str(v)
 
         return [f"--policy.type={self.policy_type}", *(f"--policy.{k}={text(v)}" for k, v in self.policy)]
@@ -236,6 +238,22 @@ BASELINE_RECIPES = {
         description=f"LeRobot's ACT on the top-down colour image and the tool pose: ResNet-18 from scratch, "
                     f"transformer width 256, 2 encoder layers, no VAE, chunk size 1, 2000 steps at batch 8, "
                     f"Adam lr 1e-4; {_CPU_EVAL}"),
+    # LeRobot's own Diffusion Policy (Chi et al. 2023) on the same inputs as ACT, sized the same way:
+    # one observation and one executed action per inference, the shortest horizon its two-stage
+    # 1-D U-Net takes (4: the actions after the episode's last are padding, masked out of the
+    # loss), only the final observation (no action taken from it) left out of the samples, the
+    # whole image (a random crop would move the workspace under absolute pick and place
+    # coordinates), the ResNet-18 from scratch with group norm (LeRobot's default); DDPM with 100
+    # steps (LeRobot's default), 2000 steps at batch 8, Adam lr 1e-4 with LeRobot's cosine schedule.
+    "diffusion-cpu": BaselineRecipe(
+        name="diffusion-cpu", method="Diffusion Policy (LeRobot)", policy_type="diffusion",
+        policy=(("n_obs_steps", 1), ("horizon", 4), ("n_action_steps", 1), ("drop_n_last_frames", 1),
+                ("down_dims", (256, 512)), ("crop_shape", None), ("do_mask_loss_for_padding", True),
+                ("pretrained_backbone_weights", None), ("push_to_hub", False)),
+        steps=2000, eval_steps=(1000, 2000), batch_size=8,
+        description=f"LeRobot's Diffusion Policy on the top-down colour image and the tool pose: ResNet-18 from "
+                    f"scratch, one observation and one action per inference, horizon 4, U-Net widths 256-512, "
+                    f"DDPM 100 steps, 2000 steps at batch 8, Adam lr 1e-4; {_CPU_EVAL}"),
     # The Transporter under the same runner, so its 2DoF rows (deterministic demos) sit beside the
     # baselines': the table recipe's settings exactly (its other rows come from the Ravens table).
     f"transporter-{TABLE_RECIPE}": BaselineRecipe(

@@ -182,6 +182,26 @@ def test_bad_arguments_are_named(bt):
         bt.main(["run", "--recipe", "no-such-recipe", "--tasks", "block-insertion"])
 
 
+def test_diffusion_recipe_reaches_lerobot_train_and_a_rerun_reuses_it(bt, tmp_path, monkeypatch):
+    """LeRobot's Diffusion Policy: list fields reach lerobot-train as lists (``[256,512]``), the
+    saved config's lists match the recipe's tuples (so a rerun reuses the finished run), and it is
+    compared where ACT is."""
+    calls = _fake_scripts(bt, monkeypatch)
+    argv = ["run", "--recipe", "diffusion-cpu", "--tasks", "place-red-in-green", "--demos", "100", "--workdir",
+            str(tmp_path / "w"), "--results", str(tmp_path / "r.json")]
+    bt.main(argv)
+    (train,) = [c for c in calls if c[0].endswith("lerobot-train")]
+    assert "--policy.type=diffusion" in train and "--policy.down_dims=[256,512]" in train
+    assert "--policy.crop_shape=null" in train and "--policy.do_mask_loss_for_padding=true" in train
+    assert "--policy.horizon=4" in train and "--policy.drop_n_last_frames=1" in train
+    n = len(calls)
+    bt.main(argv)
+    assert not any(c[0].endswith("lerobot-train") for c in calls[n:])
+    with pytest.raises(SystemExit):
+        bt.main([*argv[:6], "1", *argv[7:]])
+    assert bt.SCOPE["Diffusion Policy (LeRobot)"] == bt.SCOPE["ACT (LeRobot)"]
+
+
 def test_act_runs_in_its_scope_only_and_a_rerun_reuses_it(bt, tmp_path, monkeypatch):
     """LeRobot's ACT: its recipe's fields reach lerobot-train (the backbone from scratch as
     ``null``), a rerun reuses the finished run (the saved ``None`` matches the recipe), a cell
