@@ -182,23 +182,31 @@ def test_bad_arguments_are_named(bt):
         bt.main(["run", "--recipe", "no-such-recipe", "--tasks", "block-insertion"])
 
 
-def test_diffusion_recipe_reaches_lerobot_train_and_a_rerun_reuses_it(bt, tmp_path, monkeypatch):
-    """LeRobot's Diffusion Policy: list fields reach lerobot-train as lists (``[256,512]``), the
-    saved config's lists match the recipe's tuples (so a rerun reuses the finished run), and it is
-    compared where ACT is."""
+def _train_once_then_reuse(bt, monkeypatch, tmp_path, recipe, task, demos):
+    """Runs one cell of ``recipe`` with the fake scripts, then the same command again: returns
+    (the argv, its lerobot-train command), after checking that the rerun trained nothing (the
+    saved config matched the recipe) and that a cell at 1 demo is refused (outside the scope)."""
     calls = _fake_scripts(bt, monkeypatch)
-    argv = ["run", "--recipe", "diffusion-cpu", "--tasks", "place-red-in-green", "--demos", "100", "--workdir",
+    argv = ["run", "--recipe", recipe, "--tasks", task, "--demos", str(demos), "--workdir",
             str(tmp_path / "w"), "--results", str(tmp_path / "r.json")]
     bt.main(argv)
     (train,) = [c for c in calls if c[0].endswith("lerobot-train")]
-    assert "--policy.type=diffusion" in train and "--policy.down_dims=[256,512]" in train
-    assert "--policy.crop_shape=null" in train and "--policy.do_mask_loss_for_padding=true" in train
-    assert "--policy.horizon=4" in train and "--policy.drop_n_last_frames=1" in train
     n = len(calls)
     bt.main(argv)
     assert not any(c[0].endswith("lerobot-train") for c in calls[n:])
     with pytest.raises(SystemExit):
         bt.main([*argv[:6], "1", *argv[7:]])
+    return argv, train
+
+
+def test_diffusion_recipe_reaches_lerobot_train_and_a_rerun_reuses_it(bt, tmp_path, monkeypatch):
+    """LeRobot's Diffusion Policy: list fields reach lerobot-train as lists (``[256,512]``), the
+    saved config's lists match the recipe's tuples (so a rerun reuses the finished run), and it is
+    compared where ACT is."""
+    _, train = _train_once_then_reuse(bt, monkeypatch, tmp_path, "diffusion-cpu", "place-red-in-green", 100)
+    assert "--policy.type=diffusion" in train and "--policy.down_dims=[256,512]" in train
+    assert "--policy.crop_shape=null" in train and "--policy.do_mask_loss_for_padding=true" in train
+    assert "--policy.horizon=4" in train and "--policy.drop_n_last_frames=1" in train
     assert bt.SCOPE["Diffusion Policy (LeRobot)"] == bt.SCOPE["ACT (LeRobot)"]
 
 
@@ -206,20 +214,11 @@ def test_act_runs_in_its_scope_only_and_a_rerun_reuses_it(bt, tmp_path, monkeypa
     """LeRobot's ACT: its recipe's fields reach lerobot-train (the backbone from scratch as
     ``null``), a rerun reuses the finished run (the saved ``None`` matches the recipe), a cell
     outside its comparison is refused, and its rows appear only where it is compared."""
-    calls = _fake_scripts(bt, monkeypatch)
-    argv = ["run", "--recipe", "act-cpu", "--tasks", "block-insertion", "--demos", "10", "--workdir",
-            str(tmp_path / "w"), "--results", str(tmp_path / "r.json")]
-    bt.main(argv)
-    (train,) = [c for c in calls if c[0].endswith("lerobot-train")]
+    argv, train = _train_once_then_reuse(bt, monkeypatch, tmp_path, "act-cpu", "block-insertion", 10)
     assert "--policy.type=act" in train and "--policy.pretrained_backbone_weights=null" in train
     assert "--policy.chunk_size=1" in train and "--policy.use_vae=false" in train and "--batch_size=8" in train
-    n = len(calls)
-    bt.main(argv)
-    assert not any(c[0].endswith("lerobot-train") for c in calls[n:])
     with pytest.raises(SystemExit):
         bt.main([*argv[:4], "align-box-corner", *argv[5:]])
-    with pytest.raises(SystemExit):
-        bt.main([*argv[:6], "1", *argv[7:]])
     data = bt.load(tmp_path / "r.json")
     table = "\n".join(bt.comparison_table(data, {"recipes": {}, "cells": []}))
     assert "| block-insertion (stochastic) | ACT (LeRobot) | - / - | 75.0 / - | - / - |" in table
