@@ -164,7 +164,7 @@ def same_run(cfg: dict, recipe: BaselineRecipe, root: Path, n: int, seed: int) -
     """Whether a saved train_config.json is this cell's run (so it can be reused or continued)."""
     pol = cfg.get("policy", {})
     return (pol.get("type") == recipe.policy_type
-            and all(pol.get(k) == (list(v) if isinstance(v, tuple) else v) for k, v in recipe.policy)
+            and all(pol.get(k) == v for k, v in recipe.as_json()["policy"].items())
             and cfg.get("batch_size") == recipe.batch_size and cfg.get("seed") == seed
             and cfg.get("dataset", {}).get("episodes") == list(range(n))
             and Path(cfg.get("dataset", {}).get("root", "")).resolve() == root.resolve())  # fmt: skip

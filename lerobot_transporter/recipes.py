@@ -8,7 +8,7 @@ Pure Python (no torch, no pybullet).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 
 @dataclass(frozen=True)
@@ -69,46 +69,48 @@ class Recipe:
         return fields
 
 
+def equivariant_twin(plain: Recipe, description: str) -> Recipe:
+    """``plain`` with the rotation-equivariant backbone (C_4 group CNNs, docs/equivariant.md) and
+    nothing else changed but its name (``<plain>-equi``) and ``description``: the side-by-side
+    rows of the equivariant model against the paper model's under the same budget."""
+    return replace(plain, name=f"{plain.name}-equi", backbone="equivariant", group_order=4, description=description)
+
+
+# Chosen on validation seeds of block-insertion, place-red-in-green and align-box-corner
+# (docs/benchmarks/sample_efficiency.md): 2000 steps beat 500-1000 on align-box-corner at 10
+# demos, and a near-uniform rotation augmentation (std 180 deg) lifted block-insertion from
+# 1 demo from 85 to 97. Roughly an hour of training per cell on one core of a 2-core CPU.
+_CPU_V1 = Recipe(
+    name="cpu-v1", steps=2000, eval_steps=(1000, 2000), batch_size=2, width_divisor=8, lr=3e-4,
+    aug_rotation_std_deg=180.0, heightmap_source="orthographic",
+    description="cpu-v2 at 1/8 width, the table's recipe until 2026-12-22: 1/8-width networks, 2000 steps "
+                "at batch 2, Adam lr 3e-4, rotation augmentation std 180 deg, orthographic heightmaps; "
+                "checkpoints 1000 and 2000 validated on 20 episodes (seeds 5000+), the best tested on 100 "
+                "(seeds 1000+)")
+# cpu-v1 at 1/4 width, the table's recipe since 2026-12-22 (TABLE_RECIPE). On towers-of-hanoi
+# from 10 demos the 1/8-width cpu-v1 plateaued at 14.3 while 1/4 width validated 91.4 at step
+# 2000 (docs/notes/multi_step_failures.md); a step costs about 1.6x cpu-v1's, 1-2 hours per cell.
+_CPU_V2 = Recipe(
+    name="cpu-v2", steps=2000, eval_steps=(1000, 2000), batch_size=2, width_divisor=4, lr=3e-4,
+    aug_rotation_std_deg=180.0, heightmap_source="orthographic", run_tag="w4",
+    description="1/4-width networks, 2000 steps at batch 2, Adam lr 3e-4, rotation augmentation std 180 deg, "
+                "orthographic heightmaps; checkpoints 1000 and 2000 validated on 20 episodes (seeds 5000+), the "
+                "best tested on 100 (seeds 1000+)")
+
 RECIPES = {
-    # Chosen on validation seeds of block-insertion, place-red-in-green and align-box-corner
-    # (docs/benchmarks/sample_efficiency.md): 2000 steps beat 500-1000 on align-box-corner at 10
-    # demos, and a near-uniform rotation augmentation (std 180 deg) lifted block-insertion from
-    # 1 demo from 85 to 97. Roughly an hour of training per cell on one core of a 2-core CPU.
-    "cpu-v1": Recipe(
-        name="cpu-v1", steps=2000, eval_steps=(1000, 2000), batch_size=2, width_divisor=8, lr=3e-4,
-        aug_rotation_std_deg=180.0, heightmap_source="orthographic",
-        description="cpu-v2 at 1/8 width, the table's recipe until 2026-12-22: 1/8-width networks, 2000 steps "
-                    "at batch 2, Adam lr 3e-4, rotation augmentation std 180 deg, orthographic heightmaps; "
-                    "checkpoints 1000 and 2000 validated on 20 episodes (seeds 5000+), the best tested on 100 "
-                    "(seeds 1000+)"),
-    # cpu-v1 with the rotation-equivariant backbone (C_4 group CNNs, docs/equivariant.md): the
-    # side-by-side rows of the equivariant model against the paper's under the same budget.
-    "cpu-v1-equi": Recipe(
-        name="cpu-v1-equi", steps=2000, eval_steps=(1000, 2000), batch_size=2, width_divisor=8, lr=3e-4,
-        aug_rotation_std_deg=180.0, heightmap_source="orthographic", backbone="equivariant", group_order=4,
-        description="cpu-v1 with backbone=equivariant (C_4 group CNNs, the query run once per pick): 1/8-width "
-                    "networks, 2000 steps at batch 2, Adam lr 3e-4, rotation augmentation std 180 deg, orthographic "
-                    "heightmaps; checkpoints 1000 and 2000 validated on 20 episodes (seeds 5000+), the best tested "
-                    "on 100 (seeds 1000+)"),
-    # cpu-v1 at 1/4 width, the table's recipe since 2026-12-22 (TABLE_RECIPE). On towers-of-hanoi
-    # from 10 demos the 1/8-width cpu-v1 plateaued at 14.3 while 1/4 width validated 91.4 at step
-    # 2000 (docs/notes/multi_step_failures.md); a step costs about 1.6x cpu-v1's, 1-2 hours per cell.
-    "cpu-v2": Recipe(
-        name="cpu-v2", steps=2000, eval_steps=(1000, 2000), batch_size=2, width_divisor=4, lr=3e-4,
-        aug_rotation_std_deg=180.0, heightmap_source="orthographic", run_tag="w4",
-        description="1/4-width networks, 2000 steps at batch 2, Adam lr 3e-4, rotation augmentation std 180 deg, "
-                    "orthographic heightmaps; checkpoints 1000 and 2000 validated on 20 episodes (seeds 5000+), the "
-                    "best tested on 100 (seeds 1000+)"),
-    # cpu-v2 with the rotation-equivariant backbone: the side-by-side rows of the equivariant
-    # issue against the table's own cells (same width divisor, schedule and evaluation).
-    "cpu-v2-equi": Recipe(
-        name="cpu-v2-equi", steps=2000, eval_steps=(1000, 2000), batch_size=2, width_divisor=4, lr=3e-4,
-        aug_rotation_std_deg=180.0, heightmap_source="orthographic", backbone="equivariant", group_order=4,
-        run_tag="w4",
-        description="cpu-v2 with backbone=equivariant (C_4 group CNNs, the query run once per pick): 1/4-width "
-                    "networks, 2000 steps at batch 2, Adam lr 3e-4, rotation augmentation std 180 deg, orthographic "
-                    "heightmaps; checkpoints 1000 and 2000 validated on 20 episodes (seeds 5000+), the best tested "
-                    "on 100 (seeds 1000+)"),
+    "cpu-v1": _CPU_V1,
+    "cpu-v1-equi": equivariant_twin(
+        _CPU_V1, description="cpu-v1 with backbone=equivariant (C_4 group CNNs, the query run once per pick): "
+                             "1/8-width networks, 2000 steps at batch 2, Adam lr 3e-4, rotation augmentation std 180 "
+                             "deg, orthographic heightmaps; checkpoints 1000 and 2000 validated on 20 episodes (seeds "
+                             "5000+), the best tested on 100 (seeds 1000+)"),
+    "cpu-v2": _CPU_V2,
+    # the equivariant issue's rows against the table's own cells
+    "cpu-v2-equi": equivariant_twin(
+        _CPU_V2, description="cpu-v2 with backbone=equivariant (C_4 group CNNs, the query run once per pick): "
+                             "1/4-width networks, 2000 steps at batch 2, Adam lr 3e-4, rotation augmentation std 180 "
+                             "deg, orthographic heightmaps; checkpoints 1000 and 2000 validated on 20 episodes (seeds "
+                             "5000+), the best tested on 100 (seeds 1000+)"),
     # The paper's protocol (Ravens' train.py: 40k steps at batch 1, lr 1e-4, full-size networks).
     "paper": Recipe(
         name="paper", steps=40000, eval_steps=(1000, 2000, 5000, 10000, 20000, 40000), batch_size=1,
@@ -172,9 +174,10 @@ class BaselineRecipe:
                              f"method ({self.method!r}), got {self.superseded_by!r}")
 
     def as_json(self) -> dict:
-        """The recipe's fields as JSON values (tuples as lists, the policy fields as a dict)."""
+        """The recipe's fields as JSON values (tuples as lists, the policy fields as a dict, as a
+        saved ``train_config.json`` holds them)."""
         out = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
-        out["policy"] = dict(self.policy)
+        out["policy"] = {k: list(v) if isinstance(v, tuple) else v for k, v in self.policy}
         return out
 
     def policy_flags(self) -> list[str]:
