@@ -245,17 +245,19 @@ BASELINE_RECIPES = {
     # one observation and one executed action per inference, the shortest horizon its two-stage
     # 1-D U-Net takes (4: the actions after the episode's last are padding, masked out of the
     # loss), only the final observation (no action taken from it) left out of the samples, the
-    # whole image (a random crop would move the workspace under absolute pick and place
-    # coordinates), the ResNet-18 from scratch with group norm (LeRobot's default); DDPM with 100
-    # steps (LeRobot's default), 2000 steps at batch 8, Adam lr 1e-4 with LeRobot's cosine schedule.
+    # whole image (no crop, LeRobot's default, kept explicit: a random crop would move the
+    # workspace under absolute pick and place coordinates), the ResNet-18 from scratch (LeRobot's
+    # default is ImageNet weights, a download) with group norm in place of batch norm, as in the
+    # Diffusion Policy paper's ResNet-18; DDPM with 100 steps, Adam lr 1e-4 with
+    # a cosine schedule (LeRobot's defaults), 2000 steps at batch 8.
     "diffusion-cpu": BaselineRecipe(
         name="diffusion-cpu", method="Diffusion Policy (LeRobot)", policy_type="diffusion",
         policy=(("n_obs_steps", 1), ("horizon", 4), ("n_action_steps", 1), ("drop_n_last_frames", 1),
                 ("down_dims", (256, 512)), ("crop_shape", None), ("do_mask_loss_for_padding", True),
-                ("pretrained_backbone_weights", None), ("push_to_hub", False)),
+                ("pretrained_backbone_weights", None), ("use_group_norm", True), ("push_to_hub", False)),
         steps=2000, eval_steps=(1000, 2000), batch_size=8,
         description=f"LeRobot's Diffusion Policy on the top-down colour image and the tool pose: ResNet-18 from "
-                    f"scratch, one observation and one action per inference, horizon 4, U-Net widths 256-512, "
+                    f"scratch with group norm, one observation and one action per inference, horizon 4, U-Net widths 256-512, "
                     f"DDPM 100 steps, 2000 steps at batch 8, Adam lr 1e-4; {_CPU_EVAL}"),
     # The Transporter under the same runner, so its 2DoF rows (deterministic demos) sit beside the
     # baselines': the table recipe's settings exactly (its other rows come from the Ravens table).
