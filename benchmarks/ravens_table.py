@@ -378,6 +378,10 @@ def failure_paragraph(row: dict, analysis: dict) -> str:
     if f.get("pick_error_mm") is not None:
         text += (f" First action against the oracle's (medians): pick {f['pick_error_mm']} mm, place "
                  f"{f['place_error_mm']} mm, place yaw {f['place_yaw_error_deg']} deg off.")
+    if row.get("mae"):  # the SE(3) head's cells: the first place pose on the 100 test seeds
+        m = row["mae"]
+        text += (f" Its first place pose on the 100 test seeds (mean absolute error against the oracle's): z "
+                 f"{m['z']} mm, roll {m['roll']}, pitch {m['pitch']}, yaw {m['yaw']} deg, tilt {m['tilt']} deg.")
     return text + f" (`{analysis.get('command', 'benchmarks/failure_analysis.py')}`)"
 
 

@@ -140,6 +140,15 @@ def test_trailing_cells_get_their_failure_analysis_in_the_page(rt, tmp_path):
     assert "60% earned reward, 10% picked where no object was, 30% picked an object but earned nothing" in text
     assert "Step 2 is the first at which most episodes earned nothing (3 of the 4 that reached it)." in text
     assert "block-insertion" not in text
+    assert "first place pose" not in text
+    # an SE(3) cell's paragraph adds its place-pose errors (the cell's ``mae``)
+    sixdof = dict(_row("block-insertion-sixdof", 10, 0.5),
+                  mae={"z": 20.4, "yaw": 14.4, "roll": 21.3, "pitch": 19.5, "tilt": 31.2})
+    data = rt.merge(data, [sixdof], recipe)
+    rt.failure_path(sixdof, tmp_path).write_text(json.dumps({"summary": summary, "episodes": []}))
+    text = "\n".join(rt.failure_section(data, "cpu-v2", tmp_path))
+    assert ("z 20.4 mm, roll 21.3, pitch 19.5, yaw 14.4 deg, tilt 31.2 deg." in text
+            and "**block-insertion-sixdof, 10 demos (seed 1000):** 50.0 against the paper's 76." in text)
 
 
 def test_recipes_that_differ_in_width_train_in_their_own_run_directories(rt, tmp_path):
