@@ -440,6 +440,16 @@ def write_tables(data: dict, readme: Path = README, doc: Path = DOC) -> None:
     readme.write_text(head + readme_block(data) + tail)
 
 
+def write_all_tables(data: dict) -> None:
+    """This page's tables and the baseline comparison's (benchmarks/baselines_table.py), whose
+    Transporter rows are this file's cells: a new cell here changes both."""
+    write_tables(data)
+    spec = importlib.util.spec_from_file_location("baselines_table", ROOT / "benchmarks" / "baselines_table.py")
+    bt = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bt)
+    bt.write_tables(bt.load(), data)
+
+
 # --------------------------------------------------------------------------------------------
 # Running cells
 
@@ -489,7 +499,7 @@ def run_cells(args) -> None:
                 save(data, args.results)
                 print(json.dumps(cell), flush=True)
     if args.results == RESULTS:
-        write_tables(load(args.results))
+        write_all_tables(load(args.results))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -523,10 +533,10 @@ def main(argv=None) -> None:
     elif args.command == "table":
         data = refresh_descriptions(load())
         save(data)
-        write_tables(data)
+        write_all_tables(data)
     elif args.command == "analyse":
         analyse(load(), args.episodes)
-        write_tables(load())
+        write_all_tables(load())
     else:
         data = load()
         for recipe in data["recipes"] or [TABLE_RECIPE]:
