@@ -378,9 +378,9 @@ def failure_paragraph(row: dict, analysis: dict) -> str:
     if f.get("pick_error_mm") is not None:
         text += (f" First action against the oracle's (medians): pick {f['pick_error_mm']} mm, place "
                  f"{f['place_error_mm']} mm, place yaw {f['place_yaw_error_deg']} deg off.")
-    if row.get("mae"):  # the SE(3) head's cells: the first place pose on the 100 test seeds
+    if row.get("mae"):  # the SE(3) head's cells: the first place pose on the cell's test seeds
         m = row["mae"]
-        text += (f" Its first place pose on the 100 test seeds (mean absolute error against the oracle's): z "
+        text += (f" Its first place pose on the test seeds (1000+; mean absolute error against the oracle's): z "
                  f"{m['z']} mm, roll {m['roll']}, pitch {m['pitch']}, yaw {m['yaw']} deg, tilt {m['tilt']} deg.")
     return text + f" (`{analysis.get('command', 'benchmarks/failure_analysis.py')}`)"
 
@@ -444,9 +444,7 @@ def write_all_tables(data: dict) -> None:
     """This page's tables and the baseline comparison's (benchmarks/baselines_table.py), whose
     Transporter rows are this file's cells: a new cell here changes both."""
     write_tables(data)
-    spec = importlib.util.spec_from_file_location("baselines_table", ROOT / "benchmarks" / "baselines_table.py")
-    bt = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bt)
+    bt = _benchmark("baselines_table")
     bt.write_tables(bt.load(), data)
 
 
@@ -454,11 +452,16 @@ def write_all_tables(data: dict) -> None:
 # Running cells
 
 
-def _sample_efficiency():
-    spec = importlib.util.spec_from_file_location("sample_efficiency", ROOT / "benchmarks" / "sample_efficiency.py")
+def _benchmark(name: str):
+    """The module benchmarks/<name>.py (the benchmarks are scripts, not a package)."""
+    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+def _sample_efficiency():
+    return _benchmark("sample_efficiency")
 
 
 def _commit() -> str:
