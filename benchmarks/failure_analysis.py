@@ -167,6 +167,7 @@ def write_report(out: Path | None, text: str, summary: dict, episodes: list[dict
 def run_episodes(args) -> list[dict]:
     import gymnasium as gym
     import numpy as np
+    import torch
 
     from lerobot_transporter.envs import gym_id
     from lerobot_transporter.envs.tasks.base import TASK_BOUNDS
@@ -181,6 +182,8 @@ def run_episodes(args) -> list[dict]:
         for i in range(args.episodes):
             obs, info = env.reset(seed=args.seed + i)
             policy.reset()
+            # the same draws for the same episode (policies that sample, e.g. the GT-State MLP's mixture)
+            torch.manual_seed(args.seed + i)
             ep = {"seed": args.seed + i, "outcomes": [], "first": None, "total_reward": 0.0}
             done = False
             while not done:

@@ -105,3 +105,24 @@ def test_state_policy_episode(fa, tmp_path):
     fa.main(["--checkpoint", str(ckpt), "--task", "block-insertion", "--episodes", "1", "--out", str(out)])
     (ep,) = json.loads(out.with_suffix(".json").read_text())["episodes"]
     assert ep["first"] is not None and "place_given_pick_error_mm" in ep["first"]
+
+
+def test_a_sampling_policy_gives_the_same_episodes_whatever_ran_before(fa, tmp_path):
+    """The GT-State MLP draws its action from the mixture: each episode is seeded by its own seed,
+    so two runs agree even when the process's random state differs between them."""
+    pytest.importorskip("lerobot")
+    import torch
+
+    from lerobot_transporter.baselines.configuration_gt_state_mlp import GtStateMlpConfig
+    from lerobot_transporter.baselines.modeling_gt_state_mlp import GtStateMlpPolicy
+
+    ckpt = tmp_path / "pretrained_model"
+    cfg = GtStateMlpConfig(task="block-insertion", hidden_dims=(8,), action_selection="sample")
+    GtStateMlpPolicy(cfg).save_pretrained(ckpt)
+    runs = []
+    for i, seed in enumerate((1, 2)):
+        torch.manual_seed(seed)
+        out = tmp_path / f"failures_{i}.md"
+        fa.main(["--checkpoint", str(ckpt), "--task", "block-insertion", "--episodes", "1", "--out", str(out)])
+        runs.append(json.loads(out.with_suffix(".json").read_text())["episodes"])
+    assert runs[0] == runs[1]
