@@ -21,7 +21,10 @@ can be compared.
 ``-ckpt`` (``activation_checkpointing=true``: less memory, recomputed forwards),
 ``-equi`` (``backbone=equivariant``, C_4 group CNNs, docs/equivariant.md),
 ``-bf16`` for ``inference_dtype=bfloat16`` and ``-ttr<K>`` for ``test_time_rotations=K``
-(both ``select_action`` only; training always runs float32, one view), e.g. ``fft-bf16-ttr6``.
+(both ``select_action`` only; training always runs float32, one view), e.g. ``fft-bf16-ttr6``;
+``-thp`` runs the case's process with ``THP_MEM_ALLOC_ENABLE=1`` (torch's CPU allocator asks
+for transparent huge pages for its large tensors; an environment variable torch reads once, at
+start-up, so it cannot be a policy option), e.g. ``fft-ckpt-thp``.
 ``--clock cpu`` times the CPU seconds of each case's process instead of wall time (a machine shared
 with other jobs). ``--reference-batch-sizes`` limits the slow reference's training steps to those batch sizes
 (default: all). ``--compare-tree DIR`` runs every case a second time with the package imported
@@ -42,7 +45,7 @@ from pathlib import Path
 
 from lerobot_transporter.machine import cpu_model
 
-OPTIONS = ("fast", "bf16", "ckpt", "equi")
+OPTIONS = ("fast", "bf16", "ckpt", "equi", "thp")
 
 #: ``--clock``: "wall" (time.perf_counter) or "cpu" (time.process_time: the CPU seconds of the case's own
 #: process, all its threads; far less sensitive than wall time to other jobs on a shared machine).
@@ -60,8 +63,8 @@ def parse_impl(impl: str) -> dict:
     correlation, options = impl.split("-")[0], impl.split("-")[1:]
     unknown = [o for o in options if o not in OPTIONS and not (o.startswith("ttr") and o[3:].isdigit())]
     if unknown:
-        raise SystemExit(f"--impls: unknown option(s) {unknown} in {impl!r}; expected -fast, -ckpt, -equi, -bf16 "
-                         "and/or -ttr<K>")
+        raise SystemExit(f"--impls: unknown option(s) {unknown} in {impl!r}; expected -fast, -ckpt, -equi, -bf16, "
+                         "-thp and/or -ttr<K>")
     kw = {"correlation": correlation}
     if "fast" in options:
         kw.update(attention_padding="none", transport_query="features")
@@ -157,6 +160,7 @@ def run_case(impl: str, batch_size: int, repeats: int, threads: int, what: str, 
         "width_divisor": width_divisor, "seconds": min(times), "seconds_all": times,
         "peak_rss_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6,
         "peak_gpu_gb": torch.cuda.max_memory_allocated() / 1e9 if device == "cuda" else None,
+        "thp_alloc": os.environ.get("THP_MEM_ALLOC_ENABLE") == "1",
         "package": str(Path(lerobot_transporter.__file__).resolve().parent.parent),
     }
 
@@ -209,6 +213,8 @@ def main(argv=None) -> None:
     for impl, bs, what in cases:
         for label, tree in trees:  # interleaved, so drift in the machine's speed hits both
             env = dict(os.environ, OMP_NUM_THREADS=str(args.threads), MKL_NUM_THREADS=str(args.threads))
+            if "thp" in impl.split("-")[1:]:
+                env["THP_MEM_ALLOC_ENABLE"] = "1"
             if tree is not None:
                 env["PYTHONPATH"] = os.pathsep.join([str(tree.resolve()), env.get("PYTHONPATH", "")])
             cmd = [sys.executable, __file__, "--case", f"{impl}:{bs}:{what}", "--repeats", str(args.repeats),
