@@ -160,6 +160,8 @@ class TransporterConfig(SingleStepAdamPolicyConfig, MapPolicyConfig, PreTrainedC
             input or 25 query crops), so the stored activations no longer grow with the batch
             and the 36 crops [-]. Same numbers; about a third more convolution time. False
             (default): everything is stored, fastest (benchmarks/policy_speed.py shows both).
+            The resident set is then mostly freed memory glibc keeps; torch's
+            ``THP_MEM_ALLOC_ENABLE=1`` in the environment lowers it (docs/benchmarks/policy_speed.md).
         lr: Adam learning rate [-] (paper 1e-4).
         adam_eps: Adam epsilon [-] (1e-7, TensorFlow's default used by Ravens).
         adam_fused: run Adam as torch's fused kernel (one pass over all parameters) where the
