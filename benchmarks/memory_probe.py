@@ -21,8 +21,13 @@ import ctypes
 import json
 import os
 import resource
+import sys
 import threading
 import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from policy_speed import synthetic_case  # noqa: E402
 
 
 class _Mallinfo2(ctypes.Structure):
@@ -32,10 +37,10 @@ class _Mallinfo2(ctypes.Structure):
 
 def in_use_reader():
     """A function returning glibc's in-use bytes (``uordblks + hblkhd``), or None off glibc."""
-    try:
-        libc = ctypes.CDLL("libc.so.6")
-        fn = libc.mallinfo2
-    except (OSError, AttributeError):
+    from lerobot_transporter.policy.allocator import _libc
+
+    fn = getattr(_libc(), "mallinfo2", None)
+    if fn is None:
         return None
     fn.restype = _Mallinfo2
 
@@ -54,24 +59,16 @@ def run(args) -> dict:
     import torch
 
     torch.set_num_threads(args.threads)
-    from lerobot_transporter.policy.configuration_transporter import TransporterConfig
-    from lerobot_transporter.policy.modeling_transporter import TransporterPolicy
+    import lerobot_transporter.policy.modeling_transporter  # noqa: F401  (counted in the after-import figure)
 
     read = in_use_reader()
     if read is None:
         raise SystemExit("memory_probe: needs glibc's mallinfo2 (Linux, glibc >= 2.33)")
     rss_import = peak_rss_gb()
-    torch.manual_seed(0)
-    cfg = TransporterConfig(device="cpu", augment=True, width_divisor=args.width_divisor,
-                            activation_checkpointing=args.activation_checkpointing,
-                            keep_freed_memory=not args.no_keep_freed_memory)
-    policy = TransporterPolicy(cfg)
-    H, W = cfg.image_shape
     b = args.batch_size
-    action = torch.tensor([0.5, 0.0, 0.01, 0, 0, 0, 1, 0.6, 0.1, 0.02, 0, 0, 0.3826834, 0.9238795])
-    batch = {"observation.images.color": torch.rand(b, 3, H, W),
-             "observation.heightmap": torch.rand(b, 1, H, W) * 30.0,
-             "action": action.expand(b, 14).clone()}
+    cfg, policy, batch = synthetic_case(b, width_divisor=args.width_divisor,
+                                        activation_checkpointing=args.activation_checkpointing,
+                                        keep_freed_memory=not args.no_keep_freed_memory)
     opt = cfg.get_optimizer_preset().build(policy.get_optim_params())
     policy.train()
     in_use_built = read()

@@ -111,6 +111,27 @@ def run_unit(what: str, repeats: int, width_divisor: int, device: str) -> list[f
     return times
 
 
+def synthetic_case(batch_size: int, device: str = "cpu", **overrides):
+    """-> (config, policy, batch): a TransporterPolicy (seed 0, augmentation on, ``overrides`` as
+    TransporterConfig fields) and a random batch of ``batch_size`` scenes with one fixed action."""
+    import torch
+
+    from lerobot_transporter.policy.configuration_transporter import TransporterConfig
+    from lerobot_transporter.policy.modeling_transporter import TransporterPolicy
+
+    torch.manual_seed(0)
+    cfg = TransporterConfig(device=device, augment=True, **overrides)
+    policy = TransporterPolicy(cfg).to(device)
+    H, W = cfg.image_shape
+    action = torch.tensor([0.5, 0.0, 0.01, 0, 0, 0, 1, 0.6, 0.1, 0.02, 0, 0, 0.3826834, 0.9238795])
+    batch = {
+        "observation.images.color": torch.rand(batch_size, 3, H, W, device=device),
+        "observation.heightmap": torch.rand(batch_size, 1, H, W, device=device) * 30.0,
+        "action": action.expand(batch_size, 14).clone().to(device),
+    }
+    return cfg, policy, batch
+
+
 def run_case(impl: str, batch_size: int, repeats: int, threads: int, what: str, width_divisor: int = 1,
              device: str = "cpu") -> dict:
     import torch
@@ -121,19 +142,7 @@ def run_case(impl: str, batch_size: int, repeats: int, threads: int, what: str, 
     if impl == "unit":
         times = run_unit(what, repeats, width_divisor, device)
     else:
-        from lerobot_transporter.policy.configuration_transporter import TransporterConfig
-        from lerobot_transporter.policy.modeling_transporter import TransporterPolicy
-
-        torch.manual_seed(0)
-        cfg = TransporterConfig(device=device, augment=True, width_divisor=width_divisor, **parse_impl(impl))
-        policy = TransporterPolicy(cfg).to(device)
-        H, W = cfg.image_shape
-        action = torch.tensor([0.5, 0.0, 0.01, 0, 0, 0, 1, 0.6, 0.1, 0.02, 0, 0, 0.3826834, 0.9238795])
-        batch = {
-            "observation.images.color": torch.rand(batch_size, 3, H, W, device=device),
-            "observation.heightmap": torch.rand(batch_size, 1, H, W, device=device) * 30.0,
-            "action": action.expand(batch_size, 14).clone().to(device),
-        }
+        cfg, policy, batch = synthetic_case(batch_size, device, width_divisor=width_divisor, **parse_impl(impl))
         times = []
         if what == "train":
             opt = cfg.get_optimizer_preset().build(policy.get_optim_params())
