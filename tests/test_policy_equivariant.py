@@ -67,7 +67,6 @@ def eq_policy(**kw) -> TransporterPolicy:
     ({"backbone": "equivariant", "group_order": 8}, "group_order"),
     ({"backbone": "equivariant", "group_order": 3}, "group_order"),
     ({"backbone": "equivariant", "n_rotations": 10}, "group_order"),
-    ({"backbone": "equivariant", "place_head": "se3"}, "backbone"),
     ({"backbone": "equivariant", "transport_query": "features"}, "transport_query"),
 ])
 def test_equivariant_config_fields_are_checked(kw, field):

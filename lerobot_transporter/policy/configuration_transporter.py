@@ -66,7 +66,9 @@ class TransporterConfig(SingleStepAdamPolicyConfig, MapPolicyConfig, PreTrainedC
             "Equivariant Transporter Network"; ``policy/equivariant.py``, docs/equivariant.md):
             the pick logits rotate with the scene, and the query FCN runs once per pick on one
             window, its n_rotations kernels made from the group structure. Same losses, labels
-            and action format. Not with place_head="se3" nor transport_query="features".
+            and action format. With place_head="se3" the regression pair is equivariant too
+            (``EquivariantTransportSE3``; separate networks, summed values and the "world" tilt
+            frame only). Not with transport_query="features".
         group_order: N of the rotation group C_N of backbone="equivariant" [-]: 1, 2 or 4 (4 =
             90 deg steps, exact on the pixel grid); n_rotations must be a multiple of it.
             Ignored by backbone="resnet".
@@ -128,7 +130,8 @@ class TransporterConfig(SingleStepAdamPolicyConfig, MapPolicyConfig, PreTrainedC
             0:transport_channels), cheaper, but the regression's small gradients then share
             every feature with the cross-entropy.
         se3_channels: output channels of the (regression) key and query FCNs with place_head="se3" [-]
-            (24 in the paper); a multiple of 3, >= transport_channels.
+            (24 in the paper); a multiple of 3, >= transport_channels. With backbone="equivariant",
+            se3_channels // group_order regular fields, which must be a multiple of 3.
         se3_window: side of the square pixel window of regression values around the place
             pixel [px] (7 in the paper); odd. Training applies the loss to every value in the
             window; inference averages the MLP outputs over it.
@@ -244,9 +247,21 @@ class TransporterConfig(SingleStepAdamPolicyConfig, MapPolicyConfig, PreTrainedC
             if self.n_rotations % self.group_order:
                 raise ValueError(f"group_order: n_rotations ({self.n_rotations}) must be a multiple of "
                                  f"group_order ({self.group_order}) with backbone='equivariant'")
-            if self.place_head != "se2":
-                raise ValueError("backbone: 'equivariant' supports place_head='se2' only (the SE(3) regression "
-                                 f"head needs backbone='resnet'), got place_head={self.place_head!r}")
+            if self.place_head == "se3":
+                fields = self.se3_channels // self.group_order
+                if self.se3_channels % self.group_order or fields % 3:
+                    raise ValueError(f"se3_channels: with backbone='equivariant' expected group_order "
+                                     f"({self.group_order}) x a multiple of 3 regular fields (e.g. 24), "
+                                     f"got {self.se3_channels}")
+                if not self.se3_separate_networks:
+                    raise ValueError("se3_separate_networks: backbone='equivariant' supports True only (the "
+                                     "regression's own key / query pair, the paper's evaluated model)")
+                if self.se3_values != "summed":
+                    raise ValueError(f"se3_values: backbone='equivariant' supports 'summed' only, "
+                                     f"got {self.se3_values!r}")
+                if self.se3_tilt_frame != "world":
+                    raise ValueError(f"se3_tilt_frame: backbone='equivariant' supports 'world' only (a tilt "
+                                     f"vector that turns with the scene), got {self.se3_tilt_frame!r}")
             if self.transport_query != "crops":
                 raise ValueError("transport_query: applies to backbone='resnet' only (the equivariant backbone "
                                  f"always runs its query once per pick), got {self.transport_query!r}")

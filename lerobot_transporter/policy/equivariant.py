@@ -39,6 +39,10 @@ the map rotates, the bins stay, as the relative place angle stays) and of the pi
 correlation and its 36 bins are the paper model's (``networks.CORRELATIONS``), so the losses,
 labels, augmentation and ``select_action`` are reused unchanged.
 
+SE(3) place (``EquivariantTransportSE3``, ``place_head="se3"``): the SE(2) logits as above plus
+the paper's regression pair as C_N FCNs; z from invariant correlations, the world tilt (roll,
+pitch) from per-group-channel ones as a vector that turns with the scene (class docstring).
+
 Widths: every ``ResNet43_8s`` stage width w becomes max(1, w // N) regular fields, i.e. about the
 same number of channels and convolution FLOPs per forward as the plain FCN and 1/N of its
 parameters.
@@ -53,7 +57,18 @@ import torch.nn.functional as F
 import torch.utils.checkpoint
 from torch import Tensor, nn
 
-from .networks import CORRELATIONS, ENCODER_STRIDES, PAPER_WIDTHS, Attention, Transport, rotated_crops
+from .networks import (
+    CORRELATIONS,
+    ENCODER_STRIDES,
+    PAPER_WIDTHS,
+    SE3_DOFS,
+    Attention,
+    RegressionMLP,
+    Transport,
+    correlate_window,
+    rotated_crops,
+    window_indices,
+)
 from .preprocessing import pad_and_normalize
 
 #: Group orders N of C_N whose rotations are exact on the pixel grid (rot90 steps).
@@ -317,3 +332,92 @@ class EquivariantTransport(Transport):
 
     def query_kernels(self, raw: Tensor, x: Tensor, p0: Tensor, query: nn.Module, bins: Tensor | None = None) -> Tensor:
         return self.kernels_from_window(self.query_window(raw, p0), query, bins)
+
+
+def group_world_angles(group_order: int) -> tuple[Tensor, Tensor]:
+    """(cos, sin) (N,) of the world yaw of each group element g: ``torch.rot90`` by g * 4 / N
+    quarter turns maps pixel (x = col, y = row) to (y, -x), the world rotation Rz(-g 360 / N deg)
+    (``augmentation.transform_yaw``'s convention). Multiples of 90 deg, so exact integers."""
+    angles = [-2 * math.pi * g / group_order for g in range(group_order)]
+    return (torch.tensor([float(round(math.cos(a))) for a in angles], dtype=torch.float64),
+            torch.tensor([float(round(math.sin(a))) for a in angles], dtype=torch.float64))
+
+
+class EquivariantTransportSE3(EquivariantTransport):
+    """``networks.TransportSE3`` (the hybrid SE(3) place head) on the equivariant backbone.
+
+    The SE(2) logits are ``EquivariantTransport``'s. The regression has its own C_N key / query
+    pair (``rpz_key``, ``rpz_query``: ``channels // N`` regular fields each, split in three equal
+    slices of fields for z, roll and pitch; the query runs once per pick, as the SE(2) one) and
+    reads its correlations in the same ``window`` x ``window``, +-``rot_window`` bin
+    neighbourhood as the paper model's head, through one ``RegressionMLP`` per DoF:
+
+    * z (the place height) is invariant under rotations of the scene: the z slice's correlation
+      summed over its fields and group channels, through the z MLP;
+    * the tilt (roll, pitch) is the world-axes rotation vector of the target's swing
+      (``se3_labels``, ``tilt_frame="world"``), which turns with the scene: a 2-vector field.
+      The roll and pitch slices are correlated per group channel g (summed over their fields
+      only): values a_g, b_g that a group element r shifts to g + r. Their MLPs map them one by
+      one, and the tilt is ``sum_g mlp_roll(a_g) e(phi_g) + mlp_pitch(b_g) e(phi_g + 90 deg)``,
+      with phi_g the world angle of group element g (``group_world_angles``): rotating the
+      scene by r turns the tilt by phi_r, exactly. With N = 1 this is the paper model's head.
+
+    Only the paper's evaluated configuration is offered: separate regression networks, values
+    summed over the slice's channels, the "world" tilt frame (the Euler "yaw" split is not a
+    vector field under scene rotations).
+    """
+
+    def __init__(self, n_rotations: int = 36, crop_size: int = 64, logit_channels: int = 3, channels: int = 24,
+                 widths: tuple[int, ...] = PAPER_WIDTHS, correlation: str = "fft", window: int = 7,
+                 rot_window: int = 1, mlp_width: int = 32, group_order: int = 4):
+        super().__init__(n_rotations, crop_size, logit_channels, widths, correlation, group_order)
+        fields = channels // group_order
+        if channels % group_order or fields % 3 or fields == 0:
+            raise ValueError(f"EquivariantTransportSE3: channels ({channels}) must be group_order ({group_order}) "
+                             f"x a positive multiple of 3 regular fields")
+        self.separate = True
+        self.per_channel = False
+        self.window = window
+        self.rot_window = rot_window
+        self.rpz_key = EquivariantResNet(6, fields, widths, group_order)
+        self.rpz_query = EquivariantResNet(6, fields, widths, group_order)
+        s = fields // 3 * group_order  # channels per DoF slice: whole fields
+        self.slices = {dof: slice(i * s, (i + 1) * s) for i, dof in enumerate(SE3_DOFS)}
+        self.mlps = nn.ModuleDict({dof: RegressionMLP(mlp_width, 1) for dof in SE3_DOFS})
+        cos, sin = group_world_angles(group_order)
+        self.register_buffer("cos_g", cos.float(), persistent=False)
+        self.register_buffer("sin_g", sin.float(), persistent=False)
+
+    def regression_parameters(self) -> list[nn.Parameter]:
+        """The MLPs and the ``rpz_key`` / ``rpz_query`` FCNs (as ``TransportSE3``'s)."""
+        return [p for m in (self.mlps, self.rpz_key, self.rpz_query) for p in m.parameters()]
+
+    def regress(self, raw: Tensor, p0: Tensor, p1: Tensor, bins: Tensor, features: tuple[Tensor, Tensor] | None = None,
+                correlation: str | None = None) -> tuple[dict[str, Tensor], Tensor]:
+        """As ``TransportSE3.regress``: ({dof: (B, m, window, window)}, validity mask) around the
+        place pixels ``p1`` (B, 2) and bins ``bins`` (B,) for picks ``p0`` (B, 2). ``features``
+        (the SE(2) pair's) is unused: the regression networks are separate."""
+        H, W = raw.shape[-2], raw.shape[-1]
+        ks, valid = window_indices(p1, bins, self.n_rotations, (H, W), self.window, self.rot_window)
+        x = pad_and_normalize(raw, self.pad, self.pad)
+        key = self.rpz_key(x)  # (B, F * N, H + 2 pad, W + 2 pad)
+        kernel = self.query_kernels(raw, x, p0, self.rpz_query, bins=ks)  # (B, m, F * N, crop + 1, crop + 1)
+        own = torch.arange(ks.shape[1], device=ks.device).expand_as(ks)
+        corr = correlation or self.correlation
+        n = self.group_order
+        # the correlations and MLPs run in the MLPs' dtype (float32 under a bfloat16 autocast of the FCNs)
+        dtype = self.mlps["z"].net[0].weight.dtype
+        with torch.autocast(key.device.type, enabled=False):
+            key, kernel = key.to(dtype), kernel.to(dtype)
+            sl = self.slices["z"]
+            z = self.mlps["z"](correlate_window(key[:, sl], kernel[:, :, sl], p1, own, self.window, corr))
+            per_group = {}
+            for dof in ("roll", "pitch"):
+                sl = self.slices[dof]
+                v = correlate_window(key[:, sl], kernel[:, :, sl], p1, own, self.window, corr, per_channel=True)
+                per_group[dof] = self.mlps[dof](v.unflatten(-1, (-1, n)).sum(-2))  # (B, m, w, w, N)
+            a, b = per_group["roll"], per_group["pitch"]
+            cos, sin = self.cos_g.to(a), self.sin_g.to(a)
+            roll = (a * cos - b * sin).sum(-1)  # a e(phi) + b e(phi + 90 deg), x component
+            pitch = (a * sin + b * cos).sum(-1)  # y component
+        return {"z": z, "roll": roll, "pitch": pitch}, valid

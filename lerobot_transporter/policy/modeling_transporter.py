@@ -15,7 +15,9 @@ place (``se3_labels.se3_labels`` gives the targets, after the augmentation's wor
 ``se3_loss_weight`` x Huber losses added per DoF.
 
 With ``backbone="equivariant"`` the three FCNs are C_N group CNNs (``equivariant.py``): the same
-logits and losses, the query run once per pick, its bins' kernels from the group structure.
+logits and losses, the query run once per pick, its bins' kernels from the group structure;
+with ``place_head="se3"`` too, the regression pair is equivariant (``EquivariantTransportSE3``:
+z invariant, the tilt a vector that turns with the scene).
 
 Inference (``select_action``) takes the argmax of ``pick_distribution`` and then of
 ``place_distribution`` given that pick; with ``test_time_rotations`` K > 1 both are averaged
@@ -74,12 +76,17 @@ class TransporterPolicy(PreTrainedPolicy):
 
     def _build_equivariant(self, widths: tuple[int, ...]) -> None:
         """``backbone="equivariant"``: C_N group-CNN pick and transport (``policy/equivariant.py``)."""
-        from .equivariant import EquivariantAttention, EquivariantResNet, EquivariantTransport
+        from .equivariant import EquivariantAttention, EquivariantResNet, EquivariantTransport, EquivariantTransportSE3
 
         cfg = self.config
         self.attention = EquivariantAttention(widths, cfg.attention_padding, cfg.group_order)
-        self.transport = EquivariantTransport(cfg.n_rotations, cfg.crop_size, cfg.transport_channels, widths,
-                                              cfg.correlation, cfg.group_order)
+        if cfg.place_head == "se3":
+            self.transport = EquivariantTransportSE3(cfg.n_rotations, cfg.crop_size, cfg.transport_channels,
+                                                     cfg.se3_channels, widths, cfg.correlation, cfg.se3_window,
+                                                     cfg.se3_rotation_window, cfg.se3_mlp_width, cfg.group_order)
+        else:
+            self.transport = EquivariantTransport(cfg.n_rotations, cfg.crop_size, cfg.transport_channels, widths,
+                                                  cfg.correlation, cfg.group_order)
         for module in self.modules():
             if isinstance(module, EquivariantResNet):
                 module.checkpoint = cfg.activation_checkpointing
