@@ -18,11 +18,9 @@ from lerobot_transporter.policy.equivariant import EquivariantTransportSE3, grou
 from lerobot_transporter.policy.modeling_transporter import TransporterPolicy
 from lerobot_transporter.policy.networks import SE3_DOFS, correlate_window, window_indices
 from lerobot_transporter.policy.preprocessing import pad_and_normalize
-from lerobot_transporter.policy.se2_labels import action_to_labels
-from lerobot_transporter.policy.se3_labels import se3_labels
 
 from test_policy_equivariant import eq_policy, rot, rot_pixels, scene
-from test_policy_se3 import BOUNDS, pose_action, random_batch, tiny_config as se3_config
+from test_policy_se3 import assert_overfits_one_6dof_demo, tiny_config as se3_config
 
 torch.set_num_threads(1)
 
@@ -124,42 +122,4 @@ def test_equivariant_se3_overfits_one_6dof_demo():
     """As the paper model's test (test_policy_se3): after a short training on one tilted,
     floating place the argmax pick, place and bin and the regressed z (1 cm), roll and pitch
     (3 deg) match the labels."""
-    cfg = eq_se3_config(lr=3e-3)
-    torch.manual_seed(0)
-    policy = TransporterPolicy(cfg).train()
-    H, W = cfg.image_shape
-    action = pose_action((20, 12), 0.7, (55, 28), 0.11, math.radians(25), math.radians(-30), -2 * math.pi / 12 * 3,
-                         cfg.pixel_size).float().unsqueeze(0)
-    g = torch.Generator().manual_seed(1)
-    batch = {"observation.images.color": torch.rand(1, 3, H, W, generator=g),
-             "observation.heightmap": torch.rand(1, 1, H, W, generator=g) * 30.0, "action": action}
-    t = se3_labels(action, cfg.n_rotations)
-    opt = cfg.get_optimizer_preset().build(policy.get_optim_params())
-    for _ in range(150):
-        loss, _ = policy(batch)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-    out = policy.select_action(batch)
-    p0, p1, _ = action_to_labels(action, BOUNDS, cfg.pixel_size, (H, W), cfg.n_rotations)
-    q0, q1, _ = action_to_labels(out, BOUNDS, cfg.pixel_size, (H, W), cfg.n_rotations)
-    assert torch.equal(q0, p0) and torch.equal(q1, p1)
-    got = se3_labels(out, cfg.n_rotations)
-    assert got["bin"].item() == t["bin"].item()
-    assert abs(got["z"].item() - t["z"].item()) < 0.01
-    assert abs(got["roll"].item() - t["roll"].item()) < math.radians(3)
-    assert abs(got["pitch"].item() - t["pitch"].item()) < math.radians(3)
-
-
-def test_equivariant_se3_save_load_round_trip(tmp_path):
-    cfg = eq_se3_config()
-    torch.manual_seed(0)
-    policy = TransporterPolicy(cfg)
-    policy.save_pretrained(tmp_path)
-    loaded = TransporterPolicy.from_pretrained(tmp_path)
-    assert loaded.config.backbone == "equivariant" and type(loaded.transport) is EquivariantTransportSE3
-    sd0, sd1 = policy.state_dict(), loaded.state_dict()
-    assert sd0.keys() == sd1.keys() and all(torch.equal(sd0[k], sd1[k]) for k in sd0)
-    batch = random_batch(cfg, 2)
-    a = policy.select_action(batch)
-    assert a.shape == (2, 14) and torch.equal(a, loaded.select_action(batch))
+    assert_overfits_one_6dof_demo(eq_se3_config(lr=3e-3))

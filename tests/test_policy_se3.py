@@ -453,10 +453,9 @@ def test_viz_qmaps_action_is_the_policys_6dof_action():
 # --------------------------------------------------------------------------------------
 
 
-def test_tiny_model_overfits_one_6dof_demo():
-    """A tilted, floating place: after a short training on one sample the argmax place, bin and
-    the regressed z (1 cm), roll and pitch (3 deg) match the labels."""
-    cfg = tiny_config(lr=3e-3)
+def assert_overfits_one_6dof_demo(cfg: TransporterConfig) -> None:
+    """After 150 Adam steps on one tilted, floating place the argmax place, bin and the
+    regressed z (1 cm), roll and pitch (3 deg) of ``cfg``'s policy match the labels."""
     torch.manual_seed(0)
     policy = TransporterPolicy(cfg).train()
     H, W = cfg.image_shape
@@ -483,13 +482,19 @@ def test_tiny_model_overfits_one_6dof_demo():
     assert abs(got["pitch"].item() - t["pitch"].item()) < math.radians(3)
 
 
-def test_save_load_round_trip(tmp_path):
-    cfg = tiny_config()
+def test_tiny_model_overfits_one_6dof_demo():
+    assert_overfits_one_6dof_demo(tiny_config(lr=3e-3))
+
+
+@pytest.mark.parametrize("backbone", ["resnet", "equivariant"])
+def test_save_load_round_trip(tmp_path, backbone):
+    cfg = tiny_config(backbone=backbone)
     torch.manual_seed(0)
     policy = TransporterPolicy(cfg)
     policy.save_pretrained(tmp_path)
     loaded = TransporterPolicy.from_pretrained(tmp_path)
     assert loaded.config.place_head == "se3" and loaded.config.se3_channels == 24
+    assert loaded.config.backbone == backbone and type(loaded.transport) is type(policy.transport)
     sd0, sd1 = policy.state_dict(), loaded.state_dict()
     assert sd0.keys() == sd1.keys() and all(torch.equal(sd0[k], sd1[k]) for k in sd0)
     assert any(k.startswith("transport.mlps.pitch") for k in sd0)
