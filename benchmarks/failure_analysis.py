@@ -1,6 +1,8 @@
 """Why a trained policy loses reward: which step of an episode fails, and how.
 
-Runs a checkpoint on test episodes (seeds 1000+, the env's test split, as ``lerobot-eval``) and
+Runs a checkpoint (this project's policies, or LeRobot's ACT and Diffusion Policy through their
+saved processors) on test episodes (seeds 1000+, the env's test split, as ``lerobot-eval``; or,
+with ``--split train --seed 1000000 --seed-step 2``, on the scenes of its training demos) and
 classifies every step by what happened:
 
 * ``rewarded``: the step raised the total reward;
@@ -88,7 +90,7 @@ def summarize(episodes: list[dict]) -> dict:
 
 
 def load_checkpoint(path: Path, device: str):
-    """Any of this project's policies (the Transporter, the baselines) from a pretrained_model
+    """Any of this project's policies (the Transporter, the baselines) or a LeRobot-native one (ACT, Diffusion Policy) from a pretrained_model
     directory, by the ``type`` in its config.json (LeRobot's ``get_policy_class``), in eval mode."""
     from lerobot.policies.factory import get_policy_class
 
@@ -102,21 +104,51 @@ def load_checkpoint(path: Path, device: str):
     return policy
 
 
+def native_processors(path: Path, policy):
+    """(pre-, post-processor) that LeRobot saved beside a LeRobot-native policy's checkpoint (ACT,
+    Diffusion Policy: normalisation, batching, device), loaded as ``lerobot-eval`` loads them;
+    None for this project's policies, which read the env's maps or state directly."""
+    if type(policy).__module__.startswith("lerobot_transporter"):
+        return None
+    from lerobot.policies.factory import make_pre_post_processors
+
+    return make_pre_post_processors(policy.config, pretrained_path=str(path),
+                                    preprocessor_overrides={"device_processor": {"device": str(policy.config.device)}})
+
+
+def _batched(obs):
+    """An env observation with a leading batch axis of 1 on every array (nested dicts kept)."""
+    import numpy as np
+
+    return {k: _batched(v) if isinstance(v, dict) else np.asarray(v)[None] for k, v in obs.items()}
+
+
 def reads_state(policy) -> bool:
     """Whether the policy acts on ``observation.environment_state`` (the GT-State MLPs) rather
     than on the top-down maps."""
     return hasattr(policy.config, "state_key")
 
 
-def policy_action(policy, obs):
+def policy_action(policy, obs, processors=None):
     """The policy's action (a numpy vector in the schema's layout) on one env observation (built
-    with ``include_state=True`` for a policy that :func:`reads_state`)."""
+    with ``include_state=True`` for a policy that :func:`reads_state`). With ``processors``
+    (:func:`native_processors`), the observation takes ``lerobot-eval``'s path: LeRobot's
+    ``preprocess_observation``, the pre-processor, ``select_action``, the post-processor."""
     import torch
 
     from lerobot_transporter.schema import OBS_ENV_STATE
     from lerobot_transporter.viz.qmaps import observation_batch
     from lerobot_transporter.viz.wrapper import split_observation
 
+    if processors is not None:
+        from lerobot.envs.utils import preprocess_observation
+
+        pre, post = processors
+        batch = preprocess_observation(_batched(obs))
+        batch["task"] = [""]
+        with torch.inference_mode():
+            action = policy.select_action(pre(batch))
+        return post(action)[0].cpu().numpy()
     if reads_state(policy):
         dev = next(policy.parameters()).device
         batch = {policy.config.state_key: torch.as_tensor(obs[OBS_ENV_STATE], dtype=torch.float32)[None].to(dev)}
@@ -151,6 +183,8 @@ def check_args(ap: argparse.ArgumentParser, args) -> None:
     """The checks every probe of a checkpoint shares: at least one episode, a pretrained_model dir."""
     if args.episodes < 1:
         ap.error(f"--episodes: expected at least 1, got {args.episodes}")
+    if getattr(args, "seed_step", 1) < 1:
+        ap.error(f"--seed-step: expected at least 1, got {args.seed_step}")
     if not (args.checkpoint / "config.json").is_file():
         ap.error(f"--checkpoint: {args.checkpoint} has no config.json (expected a pretrained_model directory)")
 
@@ -174,21 +208,23 @@ def run_episodes(args) -> list[dict]:
     from lerobot_transporter.geometry import yaw_from_quat
     from lerobot_transporter.schema import PIXEL_SIZE, decode_action
     policy = load_checkpoint(args.checkpoint, args.device)
-    env = gym.make(gym_id(args.task), heightmap_source=args.heightmap_source, split="test",
+    processors = native_processors(args.checkpoint, policy)
+    env = gym.make(gym_id(args.task), heightmap_source=args.heightmap_source, split=args.split,
                    include_state=reads_state(policy))
     push = env.unwrapped.ravens_task.primitive == "push"
     episodes = []
     try:
         for i in range(args.episodes):
-            obs, info = env.reset(seed=args.seed + i)
+            seed = args.seed + i * args.seed_step
+            obs, info = env.reset(seed=seed)
             policy.reset()
             # the same draws for the same episode (policies that sample, e.g. the GT-State MLP's mixture)
-            torch.manual_seed(args.seed + i)
-            ep = {"seed": args.seed + i, "outcomes": [], "first": None, "total_reward": 0.0}
+            torch.manual_seed(seed)
+            ep = {"seed": seed, "outcomes": [], "first": None, "total_reward": 0.0}
             done = False
             while not done:
                 u = env.unwrapped
-                action = policy_action(policy, obs)
+                action = policy_action(policy, obs, processors)
                 pick, place = decode_action(action)
                 seg = u.render_oracle()[2]
                 movable = set(u.world.movable_bodies())
@@ -223,7 +259,8 @@ def markdown(summary: dict, args, cpu: str) -> str:
     f = summary["first_action"]
     lines = [f"# Failure analysis: {args.task}", "",
              f"`{args.command}`", "",
-             f"Checkpoint `{args.checkpoint}`; {summary['episodes']} test episodes (seeds {args.seed}+, "
+             f"Checkpoint `{args.checkpoint}`; {summary['episodes']} {args.split} episodes (seeds {args.seed}+"
+             f"{'' if args.seed_step == 1 else f' in steps of {args.seed_step}'}, "
              f"{args.heightmap_source} heightmaps); CPU: {cpu}.", "",
              f"Mean total reward {100 * summary['mean_total_reward']:.1f}, {summary['completed']} of "
              f"{summary['episodes']} episodes completed.", "",
@@ -245,7 +282,13 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--checkpoint", type=Path, required=True, help="a pretrained_model directory")
     ap.add_argument("--task", required=True)
     ap.add_argument("--episodes", type=int, default=20)
-    ap.add_argument("--seed", type=int, default=1000, help="first test seed (lerobot-eval's)")
+    ap.add_argument("--seed", type=int, default=1000, help="first seed (default: lerobot-eval's first test seed)")
+    ap.add_argument("--seed-step", type=int, default=1,
+                    help="seed increment between episodes (2 with --split train --seed 1000000: the scenes of a "
+                         "ravens-record train recording, docs/datasets.md)")
+    ap.add_argument("--split", default="test", choices=["train", "val", "test"],
+                    help="the env's object split (test: lerobot-eval's; train: the demos' scenes, to tell a policy "
+                         "that never fitted its demos from one that fitted them and does not generalise)")
     ap.add_argument("--heightmap-source", default="orthographic", choices=["cameras", "orthographic"])
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--out", type=Path, default=None, help="markdown report (a .json with every episode beside it)")

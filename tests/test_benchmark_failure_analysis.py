@@ -126,3 +126,50 @@ def test_a_sampling_policy_gives_the_same_episodes_whatever_ran_before(fa, tmp_p
         fa.main(["--checkpoint", str(ckpt), "--task", "block-insertion", "--episodes", "1", "--out", str(out)])
         runs.append(json.loads(out.with_suffix(".json").read_text())["episodes"])
     assert runs[0] == runs[1]
+
+
+def test_lerobot_act_takes_lerobot_evals_path_on_the_training_scenes(fa, tmp_path):
+    """A LeRobot-native policy (a tiny untrained ACT saved with its processors, as lerobot-train
+    saves them) is run through its pre- and post-processors; --split train --seed-step 2 visits
+    the scenes of a ravens-record train recording."""
+    pytest.importorskip("lerobot")
+    import torch
+    from lerobot.configs.types import FeatureType, PolicyFeature
+    from lerobot.policies.act.configuration_act import ACTConfig
+    from lerobot.policies.act.modeling_act import ACTPolicy
+    from lerobot.policies.factory import make_pre_post_processors
+
+    cfg = ACTConfig(
+        input_features={"observation.images.color": PolicyFeature(FeatureType.VISUAL, (3, 320, 160)),
+                        "observation.state": PolicyFeature(FeatureType.STATE, (7,))},
+        output_features={"action": PolicyFeature(FeatureType.ACTION, (14,))},
+        chunk_size=1, n_action_steps=1, use_vae=False, pretrained_backbone_weights=None, dim_model=16,
+        n_heads=2, dim_feedforward=32, n_encoder_layers=1, n_decoder_layers=1, device="cpu")
+    torch.manual_seed(0)
+    ckpt = tmp_path / "pretrained_model"
+    ACTPolicy(cfg).save_pretrained(ckpt)
+    stats = {"observation.images.color": {"mean": torch.full((3, 1, 1), 0.5), "std": torch.full((3, 1, 1), 0.2)},
+             "observation.state": {"mean": torch.zeros(7), "std": torch.ones(7)},
+             "action": {"mean": torch.tensor([0.5, 0, 0.05, 0, 0, 0, 1] * 2), "std": torch.full((14,), 0.1)}}
+    for pipeline in make_pre_post_processors(cfg, dataset_stats=stats):
+        pipeline.save_pretrained(ckpt)
+    policy = fa.load_checkpoint(ckpt, "cpu")
+    assert fa.native_processors(ckpt, policy) is not None
+    out = tmp_path / "failures.md"
+    fa.main(["--checkpoint", str(ckpt), "--task", "block-insertion", "--episodes", "2", "--split", "train",
+             "--seed", "1000000", "--seed-step", "2", "--out", str(out)])
+    eps = json.loads(out.with_suffix(".json").read_text())["episodes"]
+    assert [ep["seed"] for ep in eps] == [1000000, 1000002] and all(ep["first"] is not None for ep in eps)
+    assert "2 train episodes (seeds 1000000+ in steps of 2" in out.read_text()
+    with pytest.raises(SystemExit):
+        fa.main(["--checkpoint", str(ckpt), "--task", "block-insertion", "--seed-step", "0"])
+
+
+def test_this_projects_policies_read_the_maps_without_lerobot_processors(fa, tmp_path):
+    pytest.importorskip("lerobot")
+    from lerobot_transporter.policy.configuration_transporter import TransporterConfig
+    from lerobot_transporter.policy.modeling_transporter import TransporterPolicy
+
+    ckpt = tmp_path / "pretrained_model"
+    TransporterPolicy(TransporterConfig(width_divisor=16)).save_pretrained(ckpt)
+    assert fa.native_processors(ckpt, fa.load_checkpoint(ckpt, "cpu")) is None
