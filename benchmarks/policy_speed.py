@@ -20,6 +20,8 @@ can be compared.
 ``-fast`` (the fast variant: ``attention_padding=none``, ``transport_query=features``),
 ``-ckpt`` (``activation_checkpointing=true``: less memory, recomputed forwards),
 ``-equi`` (``backbone=equivariant``, C_4 group CNNs, docs/equivariant.md),
+``-se3`` (``place_head=se3``, the SE(3) head with its regression networks; with ``-equi`` their
+equivariant version),
 ``-bf16`` for ``inference_dtype=bfloat16`` and ``-ttr<K>`` for ``test_time_rotations=K``
 (both ``select_action`` only; training always runs float32, one view), e.g. ``fft-bf16-ttr6``;
 ``-thp`` runs the case's process with ``THP_MEM_ALLOC_ENABLE=1`` (torch's CPU allocator asks
@@ -45,7 +47,7 @@ from pathlib import Path
 
 from lerobot_transporter.machine import cpu_model
 
-OPTIONS = ("fast", "bf16", "ckpt", "equi", "thp")
+OPTIONS = ("fast", "bf16", "ckpt", "equi", "se3", "thp")
 
 #: ``--clock``: "wall" (time.perf_counter) or "cpu" (time.process_time: the CPU seconds of the case's own
 #: process, all its threads; far less sensitive than wall time to other jobs on a shared machine).
@@ -63,8 +65,8 @@ def parse_impl(impl: str) -> dict:
     correlation, options = impl.split("-")[0], impl.split("-")[1:]
     unknown = [o for o in options if o not in OPTIONS and not (o.startswith("ttr") and o[3:].isdigit())]
     if unknown:
-        raise SystemExit(f"--impls: unknown option(s) {unknown} in {impl!r}; expected -fast, -ckpt, -equi, -bf16, "
-                         "-thp and/or -ttr<K>")
+        raise SystemExit(f"--impls: unknown option(s) {unknown} in {impl!r}; expected -fast, -ckpt, -equi, -se3, "
+                         "-bf16, -thp and/or -ttr<K>")
     kw = {"correlation": correlation}
     if "fast" in options:
         kw.update(attention_padding="none", transport_query="features")
@@ -74,6 +76,8 @@ def parse_impl(impl: str) -> dict:
         kw["activation_checkpointing"] = True
     if "equi" in options:
         kw["backbone"] = "equivariant"
+    if "se3" in options:
+        kw["place_head"] = "se3"
     views = next((int(o[3:]) for o in options if o.startswith("ttr")), 1)
     if views > 1:
         kw["test_time_rotations"] = views

@@ -16,6 +16,7 @@ def ps():
 
 def test_options_map_to_config_overrides(ps):
     assert ps.parse_impl("fft-ckpt-thp") == {"correlation": "fft", "activation_checkpointing": True}
+    assert ps.parse_impl("fft-equi-se3") == {"correlation": "fft", "backbone": "equivariant", "place_head": "se3"}
     assert ps.parse_impl("fft-fast") == {"correlation": "fft", "attention_padding": "none",
                                          "transport_query": "features"}
     with pytest.raises(SystemExit, match="-thp"):
