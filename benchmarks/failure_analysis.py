@@ -183,8 +183,6 @@ def check_args(ap: argparse.ArgumentParser, args) -> None:
     """The checks every probe of a checkpoint shares: at least one episode, a pretrained_model dir."""
     if args.episodes < 1:
         ap.error(f"--episodes: expected at least 1, got {args.episodes}")
-    if getattr(args, "seed_step", 1) < 1:
-        ap.error(f"--seed-step: expected at least 1, got {args.seed_step}")
     if not (args.checkpoint / "config.json").is_file():
         ap.error(f"--checkpoint: {args.checkpoint} has no config.json (expected a pretrained_model directory)")
 
@@ -303,6 +301,8 @@ def main(argv=None) -> None:
     ap = build_parser()
     args = ap.parse_args(argv)
     check_args(ap, args)
+    if args.seed_step < 1:
+        ap.error(f"--seed-step: expected at least 1, got {args.seed_step}")
     args.command = "python benchmarks/failure_analysis.py " + " ".join(argv if argv is not None else sys.argv[1:])
     episodes = run_episodes(args)
     summary = summarize(episodes)

@@ -20,14 +20,13 @@ import argparse
 import ctypes
 import json
 import os
-import resource
 import sys
 import threading
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from policy_speed import synthetic_case  # noqa: E402
+from policy_speed import peak_rss_gb, synthetic_case  # noqa: E402
 
 
 class _Mallinfo2(ctypes.Structure):
@@ -49,10 +48,6 @@ def in_use_reader():
         return m.uordblks + m.hblkhd
 
     return read
-
-
-def peak_rss_gb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
 
 
 def run(args) -> dict:

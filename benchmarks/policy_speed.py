@@ -115,6 +115,11 @@ def run_unit(what: str, repeats: int, width_divisor: int, device: str) -> list[f
     return times
 
 
+def peak_rss_gb() -> float:
+    """This process's peak resident set so far [GB] (``ru_maxrss``, KiB on Linux)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
+
+
 def synthetic_case(batch_size: int, device: str = "cpu", **overrides):
     """-> (config, policy, batch): a TransporterPolicy (seed 0, augmentation on, ``overrides`` as
     TransporterConfig fields) and a random batch of ``batch_size`` scenes with one fixed action."""
@@ -171,7 +176,7 @@ def run_case(impl: str, batch_size: int, repeats: int, threads: int, what: str, 
     return {
         "impl": impl, "what": what, "batch_size": batch_size, "threads": threads, "device": device,
         "width_divisor": width_divisor, "seconds": min(times), "seconds_all": times,
-        "peak_rss_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6,
+        "peak_rss_gb": peak_rss_gb(),
         "peak_gpu_gb": torch.cuda.max_memory_allocated() / 1e9 if device == "cuda" else None,
         "thp_alloc": os.environ.get("THP_MEM_ALLOC_ENABLE") == "1",
         "package": str(Path(lerobot_transporter.__file__).resolve().parent.parent),
