@@ -375,8 +375,6 @@ class EquivariantTransportSE3(EquivariantTransport):
         if channels % group_order or fields % 3 or fields == 0:
             raise ValueError(f"EquivariantTransportSE3: channels ({channels}) must be group_order ({group_order}) "
                              f"x a positive multiple of 3 regular fields")
-        self.separate = True
-        self.per_channel = False
         self.window = window
         self.rot_window = rot_window
         self.rpz_key = EquivariantResNet(6, fields, widths, group_order)
