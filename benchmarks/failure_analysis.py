@@ -11,6 +11,10 @@ classifies every step by what happened:
 * ``place wrong``: the pick was on an object but the step earned nothing (placed off target,
   or on the wrong target, or knocked something over).
 
+Each episode also keeps its steps' rewards, and the summary splits them into what the rewarded
+steps gained and what the steps that lowered the total took back (a task whose reward counts
+what is in a zone, as palletizing-boxes, loses reward when a place knocks boxes out of it).
+
 Beside it, for the first action of each episode (the one state the policy and the oracle share),
 the distance of the policy's pick and place from the oracle's, and its place yaw error, as the
 paper's appendix measures pose errors.
@@ -76,6 +80,11 @@ def summarize(episodes: list[dict]) -> dict:
         return None if not vals else round(statistics.median(vals), 1)
 
     total = Counter(o for ep in episodes for o in ep["outcomes"])
+    rewards = [ep["rewards"] for ep in episodes if "rewards" in ep]  # reports written before it lack them
+
+    def per_episode(pick):
+        return round(statistics.fmean(sum(pick(r) for r in rs) for rs in rewards), 4) if rewards else None
+
     return {
         "episodes": len(episodes),
         "mean_total_reward": round(statistics.fmean(ep["total_reward"] for ep in episodes), 4) if episodes else None,
@@ -86,6 +95,8 @@ def summarize(episodes: list[dict]) -> dict:
                          "place_given_pick_error_mm": med("place_given_pick_error_mm"),
                          "place_yaw_error_deg": med("place_yaw_error_deg"),
                          "same_object_as_oracle": sum(bool(f.get("same_object")) for f in firsts)},
+        "reward_per_episode": {"gained": per_episode(lambda r: max(r, 0.0)), "lost": per_episode(lambda r: -min(r, 0.0)),
+                               "steps_lowering": per_episode(lambda r: float(r < -1e-6))},
     }  # fmt: skip
 
 
@@ -218,7 +229,7 @@ def run_episodes(args) -> list[dict]:
             policy.reset()
             # the same draws for the same episode (policies that sample, e.g. the GT-State MLP's mixture)
             torch.manual_seed(seed)
-            ep = {"seed": seed, "outcomes": [], "first": None, "total_reward": 0.0}
+            ep = {"seed": seed, "outcomes": [], "rewards": [], "first": None, "total_reward": 0.0}
             done = False
             while not done:
                 u = env.unwrapped
@@ -244,6 +255,7 @@ def run_episodes(args) -> list[dict]:
                         }  # fmt: skip
                 obs, reward, terminated, truncated, info = env.step(action)
                 ep["outcomes"].append(classify(reward, info.get("action_error", ""), on_object))
+                ep["rewards"].append(round(float(reward), 6))
                 done = terminated or truncated
             ep["total_reward"] = float(info["total_reward"])
             episodes.append(ep)
@@ -272,6 +284,10 @@ def markdown(summary: dict, args, cpu: str) -> str:
               f"pick implies {f.get('place_given_pick_error_mm')} mm; the pick is on the oracle's "
               f"object in {f['same_object_as_oracle']} of {summary['episodes']} episodes (multi-object tasks "
               "have several right picks, so a different object is not by itself an error).", ""]
+    r = summary.get("reward_per_episode") or {}
+    if r.get("gained") is not None:
+        lines += [f"Reward per episode (means, x100): the rewarded steps gained {100 * r['gained']:.1f}, and "
+                  f"{r['steps_lowering']:.1f} steps that lowered the total took back {100 * r['lost']:.1f}.", ""]
     return "\n".join(lines)
 
 

@@ -5,6 +5,7 @@ with an untrained policy writes its report."""
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -50,6 +51,15 @@ def test_summary_counts_by_step(fa):
     assert s["outcomes"] == {"rewarded": 2, "refused": 1, "pick missed": 1, "place wrong": 1}
     assert s["first_action"] == {"pick_error_mm": 30.0, "place_error_mm": 50.0, "place_yaw_error_deg": 10.0,
                                  "place_given_pick_error_mm": 4.0, "same_object_as_oracle": 1}
+    assert s["reward_per_episode"] == {"gained": None, "lost": None, "steps_lowering": None}  # older reports
+
+
+def test_summary_splits_reward_gained_and_lost(fa):
+    eps = [{"outcomes": ["rewarded", "place wrong", "rewarded"], "rewards": [0.5, -0.25, 0.25], "total_reward": 0.5},
+           {"outcomes": ["rewarded", "place wrong"], "rewards": [0.25, 0.0], "total_reward": 0.25}]
+    s = fa.summarize(eps)
+    assert s["reward_per_episode"] == {"gained": 0.5, "lost": 0.125, "steps_lowering": 0.5}
+    assert s["first_action"]["pick_error_mm"] is None  # no first action recorded: nothing made up
 
 
 def test_one_episode_end_to_end(fa, tmp_path):
@@ -65,6 +75,7 @@ def test_one_episode_end_to_end(fa, tmp_path):
     (ep,) = report["episodes"]
     assert ep["seed"] == 1000 and 1 <= len(ep["outcomes"]) <= 3 and ep["first"] is not None
     assert sum(report["summary"]["outcomes"].values()) == len(ep["outcomes"])
+    assert len(ep["rewards"]) == len(ep["outcomes"]) and math.isclose(sum(ep["rewards"]), ep["total_reward"], abs_tol=1e-5)
     assert "| step | episodes | rewarded | refused | pick missed | place wrong |" in out.read_text()
     with pytest.raises(SystemExit):
         fa.main(["--checkpoint", str(tmp_path), "--task", "block-insertion"])  # no config.json there

@@ -141,6 +141,12 @@ def test_trailing_cells_get_their_failure_analysis_in_the_page(rt, tmp_path):
     assert "Step 2 is the first at which most episodes earned nothing (3 of the 4 that reached it)." in text
     assert "block-insertion" not in text
     assert "first place pose" not in text
+    assert "took back" not in text  # a report without per-step rewards
+    summary["reward_per_episode"] = {"gained": 0.9, "lost": 0.4, "steps_lowering": 2.5}
+    path.write_text(json.dumps({"summary": summary, "episodes": []}))
+    text = "\n".join(rt.failure_section(data, "cpu-v2", tmp_path))
+    assert "the rewarded steps gained 90.0 and 2.5 steps that lowered the total took back 40.0." in text
+    del summary["reward_per_episode"]
     # an SE(3) cell's paragraph adds its place-pose errors (the cell's ``mae``)
     sixdof = dict(_row("block-insertion-sixdof", 10, 0.5),
                   mae={"z": 20.4, "yaw": 14.4, "roll": 21.3, "pitch": 19.5, "tilt": 31.2})
