@@ -13,7 +13,7 @@ classifies every step by what happened:
 
 Each episode also keeps its steps' rewards, and the summary splits them into what the rewarded
 steps gained and what the steps that lowered the total took back (a task whose reward counts
-what is in a zone, as palletizing-boxes, loses reward when a place knocks boxes out of it).
+what is in a zone, as palletizing-boxes, loses reward when a step moves boxes out of it).
 
 Beside it, for the first action of each episode (the one state the policy and the oracle share),
 the distance of the policy's pick and place from the oracle's, and its place yaw error, as the
@@ -284,11 +284,20 @@ def markdown(summary: dict, args, cpu: str) -> str:
               f"pick implies {f.get('place_given_pick_error_mm')} mm; the pick is on the oracle's "
               f"object in {f['same_object_as_oracle']} of {summary['episodes']} episodes (multi-object tasks "
               "have several right picks, so a different object is not by itself an error).", ""]
-    r = summary.get("reward_per_episode") or {}
-    if r.get("gained") is not None:
-        lines += [f"Reward per episode (means, x100): the rewarded steps gained {100 * r['gained']:.1f}, and "
-                  f"{r['steps_lowering']:.1f} steps that lowered the total took back {100 * r['lost']:.1f}.", ""]
+    split = reward_split(summary)
+    if split:
+        lines += [split, ""]
     return "\n".join(lines)
+
+
+def reward_split(summary: dict) -> str | None:
+    """One sentence: the reward the rewarded steps gained and what the steps that lowered the
+    total took back, per episode; None for a report written before the per-step rewards."""
+    r = summary.get("reward_per_episode") or {}
+    if r.get("gained") is None:
+        return None
+    return (f"Reward per episode (means, x100): the rewarded steps gained {100 * r['gained']:.1f} and "
+            f"{r['steps_lowering']:.1f} steps that lowered the total took back {100 * r['lost']:.1f}.")
 
 
 def build_parser() -> argparse.ArgumentParser:

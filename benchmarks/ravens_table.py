@@ -375,10 +375,9 @@ def failure_paragraph(row: dict, analysis: dict) -> str:
         k, c = stall
         text += (f" Step {int(k) + 1} is the first at which most episodes earned nothing "
                  f"({sum(c.values()) - c['rewarded']} of the {sum(c.values())} that reached it).")
-    r = s.get("reward_per_episode") or {}
-    if r.get("lost"):  # reports written before the per-step rewards lack it
-        text += (f" Per episode the rewarded steps gained {100 * r['gained']:.1f} and {r['steps_lowering']:.1f} "
-                 f"steps that lowered the total took back {100 * r['lost']:.1f}.")
+    split = _benchmark("failure_analysis").reward_split(s)
+    if split:
+        text += " " + split
     if f.get("pick_error_mm") is not None:
         text += (f" First action against the oracle's (medians): pick {f['pick_error_mm']} mm, place "
                  f"{f['place_error_mm']} mm, place yaw {f['place_yaw_error_deg']} deg off.")
