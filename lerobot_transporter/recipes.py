@@ -206,6 +206,13 @@ BASELINE_RECIPES = {
         policy=(("steps", 2),), steps=40000, eval_steps=(20000, 40000), batch_size=128, include_state=True,
         description=f"the paper's 2-step GT-State MLP at the paper's schedule, 40k steps at batch 128, Adam 2e-4; "
                     f"{_CPU_EVAL}"),
+    # The 3-step SE(3) GT-State MLP of the paper's 6DoF table: full object poses in, a third MLP
+    # for the place's z, roll and pitch; the same schedule.
+    "gt-state-mlp-3step": BaselineRecipe(
+        name="gt-state-mlp-3step", method="GT-State MLP 3-Step SE(3)", policy_type="gt_state_mlp",
+        policy=(("steps", 3),), steps=40000, eval_steps=(20000, 40000), batch_size=128, include_state=True,
+        description=f"the paper's 3-step SE(3) GT-State MLP at the paper's schedule, 40k steps at batch 128, "
+                    f"Adam 2e-4; {_CPU_EVAL}"),
     "gt-state-mlp-cpu": BaselineRecipe(
         name="gt-state-mlp-cpu", method="GT-State MLP", policy_type="gt_state_mlp", policy=(("steps", 1),),
         steps=5000, eval_steps=(2500, 5000), batch_size=128, include_state=True, superseded_by="gt-state-mlp",

@@ -225,3 +225,29 @@ def test_act_runs_in_its_scope_only_and_a_rerun_reuses_it(bt, tmp_path, monkeypa
     assert "| align-box-corner (stochastic) | ACT (LeRobot)" not in table
     assert ("ACT (LeRobot)", "place-red-in-green", "stochastic", 10) in bt.missing_cells(data)
     assert ("ACT (LeRobot)", "block-insertion", "stochastic", 1) not in bt.missing_cells(data)
+
+
+def test_the_3step_se3_mlp_is_compared_on_6dof_only_and_the_planar_baselines_are_not(bt, tmp_path, monkeypatch):
+    """The paper's 6DoF table: the 3-step SE(3) GT-State MLP (``--policy.steps=3``) on 6DoF
+    block-insertion's state recording, beside the Transporter's SE(3) cells; a planar baseline
+    asked for 6DoF, or the 3-step for a planar task, is refused with the rows it is compared on."""
+    calls = _fake_scripts(bt, monkeypatch, score=0.01)
+    argv = ["run", "--recipe", "gt-state-mlp-3step", "--tasks", "block-insertion-sixdof", "--demos", "10",
+            "--workdir", str(tmp_path / "w"), "--results", str(tmp_path / "r.json")]
+    bt.main(argv)
+    assert calls[0][calls[0].index("--root") + 1].endswith("block-insertion-sixdof/demos_state")
+    assert "--policy.steps=3" in calls[1] and "--steps=40000" in calls[1]
+    data = bt.load(tmp_path / "r.json")
+    table = "\n".join(bt.comparison_table(data, {"recipes": {}, "cells": []}))
+    assert "| block-insertion-sixdof (stochastic) | GT-State MLP 3-Step SE(3) | - / 0 | 1.0 / 1 | - / 1 |" in table
+    assert "| block-insertion-sixdof (stochastic) | Transporter | - / 38 | - / 76 | - / 84 |" in table
+    assert "| block-insertion-sixdof (stochastic) | GT-State MLP |" not in table
+    assert "| block-insertion (stochastic) | GT-State MLP 3-Step SE(3)" not in table
+    missing = bt.missing_cells(data)
+    assert ("GT-State MLP 3-Step SE(3)", "block-insertion-sixdof", "stochastic", 100) in missing
+    assert not any(t == "block-insertion-sixdof" and m != "GT-State MLP 3-Step SE(3)" for m, t, _o, _n in missing)
+    assert not any(m == "GT-State MLP 3-Step SE(3)" and t != "block-insertion-sixdof" for m, t, _o, _n in missing)
+    with pytest.raises(SystemExit):
+        bt.main(["run", "--recipe", "gt-state-mlp", "--tasks", "block-insertion-sixdof"])
+    with pytest.raises(SystemExit):
+        bt.main(["run", "--recipe", "gt-state-mlp-3step", "--tasks", "block-insertion"])
