@@ -75,12 +75,10 @@ def in_scope(method: str, task: str, oracle: str, demos: int | None = None) -> b
 #: "Baseline comparisons" table, (block-insertion-translation) its translation-only table and
 #: (block-insertion-sixdof) its 6DoF table.
 PAPER = {
-    "Transporter": {
-        ("block-insertion", "stochastic"): (100, 100, 100, 100), ("place-red-in-green", "stochastic"): (84.5, 100, 100, 100),
-        ("align-box-corner", "stochastic"): (35.0, 85.0, 97.0, 98.3),
+    "Transporter": {  # the Ravens table's own paper numbers, and the translation-only table's
+        **{(t, o): rt.PUBLISHED["TN"][t] for t, o in ROWS if t in rt.PUBLISHED["TN"]},
         ("block-insertion-translation", "deterministic"): (100, 100, 100, 100),
         ("block-insertion-translation", "stochastic"): (100, 100, 100, 100),
-        SIXDOF_ROW: (38.0, 76.0, 84.0, 91.0),  # Transporter Net. SE(3)
     },
     "Form2Fit": {
         ("block-insertion", "stochastic"): (17.0, 19.0, 23.0, 29.0), ("place-red-in-green", "stochastic"): (83.4, 100, 100, 100),
@@ -369,10 +367,10 @@ def main(argv=None) -> None:
                   f"of docs/baselines.md, not to the comparison", file=sys.stderr)
         if args.oracle == "deterministic" and any(t != "block-insertion-translation" for t in args.tasks):
             ap.error("--oracle deterministic: the comparison has deterministic demos for block-insertion-translation only")
-        rows, counts = SCOPE.get(method, (PLANAR_ROWS, DEMO_COUNTS))
-        outside = [(t, n) for t in args.tasks for n in args.demos
-                   if (t, args.oracle) not in rows or (method in SCOPE and n not in counts)]
+        outside = [(t, n) for t in args.tasks for n in args.demos  # demo counts bound only the scoped methods
+                   if not in_scope(method, t, args.oracle, n if method in SCOPE else None)]
         if outside:
+            rows, counts = SCOPE.get(method, (PLANAR_ROWS, DEMO_COUNTS))
             where = ", ".join(f"{t} ({o})" for t, o in rows)
             ap.error(f"--tasks/--demos: {method} is compared on {where}"
                      + (f" from {'/'.join(map(str, counts))} demos" if method in SCOPE else "")
