@@ -485,7 +485,8 @@ def run_cells(args) -> None:
             se_args = se.build_parser().parse_args(
                 ["--tasks", task, "--demos", *map(str, args.demos), *sample_efficiency_flags(recipe),
                  "--seed", str(seed), "--device", args.device, "--workdir", str(args.workdir),
-                 "--out", str(args.workdir / "sample_efficiency.md")])  # fmt: skip
+                 "--out", str(args.workdir / "sample_efficiency.md"), "--record-workers", str(args.record_workers),
+                 *(["--eval-cores", *map(str, args.eval_cores)] if args.eval_cores else [])])  # fmt: skip
             eval_steps = sorted(recipe.eval_steps)
             demo_root = se.record_demos(task, max(args.demos), se_args)
             for n in args.demos:
@@ -520,6 +521,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--device", default="cpu")
     run.add_argument("--workdir", type=Path, default=Path("outputs/sample_efficiency"))
     run.add_argument("--results", type=Path, default=RESULTS)
+    run.add_argument("--eval-cores", nargs="+", type=int, default=None, metavar="CORE",
+                     help="split each evaluation's 20 or 100 episodes across these CPU cores, one lerobot-eval per "
+                          "core side by side (the same seeds and scores as one process; for a cell that has the "
+                          "machine to itself, e.g. --eval-cores 0 1)")
+    run.add_argument("--record-workers", type=int, default=1,
+                     help="ravens-record --workers for the demos (the demos do not depend on it)")
     sub.add_parser("table", help="regenerate docs/benchmarks/ravens_table.md and README's table from the results")
     sub.add_parser("status", help="list the cells not run yet")
     an = sub.add_parser("analyse", help=f"failure analysis of every cell more than {TRAILING:g} points below the paper "
@@ -535,6 +542,7 @@ def main(argv=None) -> None:
         bad = [n for n in args.demos if n < 1]
         if bad:
             ap.error(f"--demos: expected demonstration counts >= 1, got {bad}")
+        _sample_efficiency().check_cores(ap, args)
         run_cells(args)
     elif args.command == "table":
         data = refresh_descriptions(load())

@@ -28,6 +28,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 PAPER_TASKS = [
     "block-insertion", "place-red-in-green", "towers-of-hanoi", "align-box-corner", "stack-block-pyramid",
     "palletizing-boxes", "assembling-kits", "packing-boxes", "manipulating-rope", "sweeping-piles",
@@ -89,27 +91,132 @@ def run(cmd: list[str], log: Path) -> None:
         raise SystemExit(f"sample_efficiency: command failed (see {log}):\n  {' '.join(cmd)}")
 
 
-def evaluate(ckpt: Path, task: str, args, seed: int, n: int, out: Path) -> float:
-    """lerobot-eval of ``ckpt`` into ``out``. A result already there is reused (resume) only if
-    ``out/evaluated.json`` says it is of this checkpoint, seeds and episode count and it is newer
-    than the checkpoint's weights: the test directory is shared by whichever checkpoint is best.
-    ``args.env_flags`` (optional): more ``--env.*`` flags, e.g. ``--env.include_state=true``."""
-    info, stamp = out / "eval_info.json", out / "evaluated.json"
-    weights = ckpt / "model.safetensors"
+def _eval_what(ckpt: Path, args, seed: int, n: int) -> dict:
+    """What an evaluation directory's ``evaluated.json`` records: the checkpoint, seeds and episodes."""
     what = {"checkpoint": str(Path(ckpt).resolve()), "seed": seed, "n_episodes": n}
     if args.test_time_rotations > 1:
         what["test_time_rotations"] = args.test_time_rotations
-    if (info.is_file() and stamp.is_file() and weights.is_file() and json.loads(stamp.read_text()) == what
-            and info.stat().st_mtime > weights.stat().st_mtime):
-        return float(json.loads(info.read_text())["overall"]["avg_sum_reward"])
-    stamp.unlink(missing_ok=True)
+    return what
+
+
+def _reusable(ckpt: Path, out: Path, what: dict) -> bool:
+    """``out`` already holds this evaluation: its stamp says so and it is newer than the weights."""
+    info, stamp, weights = out / "eval_info.json", out / "evaluated.json", ckpt / "model.safetensors"
+    return (info.is_file() and stamp.is_file() and weights.is_file() and json.loads(stamp.read_text()) == what
+            and info.stat().st_mtime > weights.stat().st_mtime)
+
+
+def _eval_cmd(ckpt: Path, task: str, args, seed: int, n: int, out: Path) -> list[str]:
     cmd = [str(BIN / "lerobot-eval"), f"--policy.path={ckpt}", "--env.type=ravens", f"--env.task={task}",
            f"--env.heightmap_source={args.heightmap_source}", f"--eval.n_episodes={n}",
            f"--eval.batch_size={args.eval_batch_size}", f"--seed={seed}", f"--policy.device={args.device}",
            f"--output_dir={out}", *getattr(args, "env_flags", ())]  # fmt: skip
     if args.test_time_rotations > 1:
         cmd.append(f"--policy.test_time_rotations={args.test_time_rotations}")
-    run(cmd, out.with_suffix(".log"))
+    return cmd
+
+
+def shard_ranges(seed: int, n: int, shards: int) -> list[tuple[int, int]]:
+    """``(first seed, episodes)`` of ``shards`` consecutive pieces of the episodes ``seed`` ..
+    ``seed + n - 1``, as even as they divide (the first ones one longer), none empty."""
+    shards = max(1, min(shards, n))
+    size, extra = divmod(n, shards)
+    out, start = [], seed
+    for k in range(shards):
+        m = size + (k < extra)
+        out.append((start, m))
+        start += m
+    return out
+
+
+def merge_eval_infos(infos: list[dict]) -> dict:
+    """One ``eval_info.json`` from those of shards run on consecutive seed ranges, in seed order:
+    the per-episode lists concatenated and the aggregates recomputed as lerobot-eval computes them
+    (``overall`` and ``per_group``: nan-means, ``pc_success`` x100). ``eval_s`` is the shards'
+    summed seconds and ``eval_ep_s`` that over the episodes: one core's time per episode, the
+    figure a single process reports, not the shorter wall time of the shards side by side."""
+    keys = ("sum_rewards", "max_rewards", "successes", "video_paths", "predicted_video_paths")
+    per_task: dict[tuple, dict] = {}
+    for info in infos:
+        for t in info["per_task"]:
+            acc = per_task.setdefault((t["task_group"], t["task_id"]), {k: [] for k in keys})
+            for k in keys:
+                acc[k].extend(t["metrics"].get(k, []))
+
+    def aggregate(acc: dict) -> dict:
+        def mean(xs):
+            return float(np.nanmean(np.asarray(xs, dtype=float))) if xs else float("nan")
+        return {"avg_sum_reward": mean(acc["sum_rewards"]), "avg_max_reward": mean(acc["max_rewards"]),
+                "pc_success": mean(acc["successes"]) * 100 if acc["successes"] else float("nan"),
+                "n_episodes": len(acc["sum_rewards"]), "video_paths": list(acc["video_paths"]),
+                "predicted_video_paths": list(acc["predicted_video_paths"])}
+
+    groups: dict[str, dict] = {}
+    for (group, _), acc in per_task.items():
+        g = groups.setdefault(group, {k: [] for k in keys})
+        for k in keys:
+            g[k].extend(acc[k])
+    overall = {k: [x for acc in per_task.values() for x in acc[k]] for k in keys}
+    eval_s = float(sum(info["overall"].get("eval_s", 0.0) for info in infos))
+    merged_overall = aggregate(overall)
+    merged_overall["eval_s"] = eval_s
+    merged_overall["eval_ep_s"] = eval_s / max(1, merged_overall["n_episodes"])
+    return {"per_task": [{"task_group": g, "task_id": i, "metrics": acc} for (g, i), acc in per_task.items()],
+            "per_group": {g: aggregate(acc) for g, acc in groups.items()}, "overall": merged_overall,
+            "shards": len(infos)}
+
+
+def _run_shards(jobs: list[tuple[list[str], Path, int]]) -> None:
+    """Run ``(command, log, core)`` jobs side by side, each pinned to its core with one thread."""
+    procs = []
+    for cmd, log, core in jobs:
+        log.parent.mkdir(parents=True, exist_ok=True)
+        f = open(log, "w")
+        env = dict(os.environ, HF_HUB_OFFLINE="1", OMP_NUM_THREADS="1")
+        procs.append((subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=env,
+                                       preexec_fn=lambda c=core: os.sched_setaffinity(0, {c})), f, cmd, log))
+    failed = []
+    for proc, f, cmd, log in procs:
+        if proc.wait() != 0:
+            failed.append(f"  {' '.join(cmd)} (see {log})")
+        f.close()
+    if failed:
+        raise SystemExit("sample_efficiency: evaluation shards failed:\n" + "\n".join(failed))
+
+
+def evaluate(ckpt: Path, task: str, args, seed: int, n: int, out: Path) -> float:
+    """lerobot-eval of ``ckpt`` into ``out``. A result already there is reused (resume) only if
+    ``out/evaluated.json`` says it is of this checkpoint, seeds and episode count and it is newer
+    than the checkpoint's weights: the test directory is shared by whichever checkpoint is best.
+    ``args.env_flags`` (optional): more ``--env.*`` flags, e.g. ``--env.include_state=true``.
+
+    ``args.eval_cores`` (optional, two or more CPU cores): the episodes are split into that many
+    consecutive seed ranges, one ``lerobot-eval`` per core side by side (``out/shard<k>``, each
+    reused on resume like a whole evaluation), and their results merged into ``out/eval_info.json``
+    (``merge_eval_infos``). Every episode keeps its seed, so a policy that acts deterministically
+    (the Transporter's argmax) scores exactly what one process would; one that samples its actions
+    draws from a generator seeded per shard instead of once."""
+    what = _eval_what(ckpt, args, seed, n)
+    info, stamp = out / "eval_info.json", out / "evaluated.json"
+    if _reusable(ckpt, out, what):
+        return float(json.loads(info.read_text())["overall"]["avg_sum_reward"])
+    stamp.unlink(missing_ok=True)
+    cores = list(getattr(args, "eval_cores", None) or [])
+    ranges = shard_ranges(seed, n, len(cores)) if len(cores) > 1 else []
+    if len(ranges) > 1:
+        shards = [((s, m), out / f"shard{k}", core) for k, ((s, m), core) in enumerate(zip(ranges, cores))]
+        todo = [(r, d, core) for r, d, core in shards if not _reusable(ckpt, d, _eval_what(ckpt, args, *r))]
+        for _, d, _ in todo:
+            (d / "evaluated.json").unlink(missing_ok=True)
+        _run_shards([(_eval_cmd(ckpt, task, args, *r, d), d.with_suffix(".log"), core) for r, d, core in todo])
+        for r, d, _ in todo:
+            (d / "evaluated.json").write_text(json.dumps(_eval_what(ckpt, args, *r)) + "\n")
+        shard_dirs = [d for _, d, _ in shards]
+        infos = [json.loads((d / "eval_info.json").read_text()) for d in shard_dirs]
+        out.mkdir(parents=True, exist_ok=True)
+        info.write_text(json.dumps(merge_eval_infos(infos), indent=2) + "\n")
+    else:
+        run(_eval_cmd(ckpt, task, args, seed, n, out), out.with_suffix(".log"))
     stamp.write_text(json.dumps(what) + "\n")
     return float(json.loads(info.read_text())["overall"]["avg_sum_reward"])
 
@@ -304,7 +411,9 @@ def record_demos(task: str, n: int, args) -> Path:
     task: datasets with fewer demos use its first episodes, and a longer recording extends it."""
     demo_root = args.workdir / task / "demos"
     run([str(BIN / "ravens-record"), "--task", task, "--episodes", str(n), "--root", str(demo_root),
-         "--heightmap-source", args.heightmap_source, "--no-progress"], args.workdir / task / "record.log")  # fmt: skip
+         "--heightmap-source", args.heightmap_source, "--no-progress",
+         *(["--workers", str(args.record_workers)] if getattr(args, "record_workers", 1) > 1 else [])],
+        args.workdir / task / "record.log")  # fmt: skip
     return demo_root
 
 
@@ -429,6 +538,18 @@ def write_table(results: list[dict], args, argv, eval_steps) -> None:
     print("\n".join(lines), flush=True)
 
 
+def check_cores(ap: argparse.ArgumentParser, args) -> None:
+    """``--eval-cores`` names distinct cores this machine has; ``--record-workers`` is >= 1."""
+    cores = args.eval_cores or []
+    have = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else list(range(os.cpu_count() or 1))
+    bad = [c for c in cores if c < 0 or c >= (os.cpu_count() or 1)]
+    if bad or len(set(cores)) != len(cores):
+        ap.error(f"--eval-cores: expected distinct CPU core numbers 0-{(os.cpu_count() or 1) - 1} "
+                 f"(this process may run on {have}), got {cores}")
+    if args.record_workers < 1:
+        ap.error(f"--record-workers: expected an integer >= 1, got {args.record_workers}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--tasks", nargs="*", default=["block-insertion", "place-red-in-green", "align-box-corner"])
@@ -445,6 +566,13 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--heightmap-source", default="cameras", choices=["cameras", "orthographic"])
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--eval-batch-size", type=int, default=1)
+    ap.add_argument("--eval-cores", nargs="+", type=int, default=None, metavar="CORE",
+                    help="split each evaluation's episodes across these CPU cores, one lerobot-eval pinned to "
+                         "each with one thread, side by side (the same seeds, so the Transporter scores what "
+                         "one process would); default: one lerobot-eval as this process is pinned")
+    ap.add_argument("--record-workers", type=int, default=1,
+                    help="ravens-record --workers: simulator processes recording the demos (the demos do not "
+                         "depend on it)")
     ap.add_argument("--se3-tilt-frame", default="world", choices=["world", "yaw"],
                     help="SE(3) tasks: the policy's se3_tilt_frame (yaw = the original code's labels)")
     ap.add_argument("--se3-shared-networks", action="store_true",
@@ -501,6 +629,7 @@ def main(argv=None) -> None:
         ap.error(f"--aug-rotation-std-deg: expected a number of degrees >= 0, got {args.aug_rotation_std_deg}")
     if args.test_time_rotations < 1:
         ap.error(f"--test-time-rotations: expected an integer >= 1, got {args.test_time_rotations}")
+    check_cores(ap, args)
     if args.backbone == "equivariant" and (args.fast or args.attention_padding or args.transport_query):
         ap.error("--backbone equivariant: --fast, --attention-padding and --transport-query are options of the "
                  "resnet backbone (the equivariant query always runs once per pick)")

@@ -96,19 +96,21 @@ def test_run_merges_each_cell_with_its_recipe_seed_and_machine(rt, tmp_path, mon
     seen = []
 
     def run_cell(task, n, demo_root, args, eval_steps, save_every):
-        seen.append((task, n, args.seed, args.steps, args.aug_rotation_std_deg, args.width_divisor, eval_steps))
+        seen.append((task, n, args.seed, args.steps, args.aug_rotation_std_deg, args.width_divisor, eval_steps,
+                     args.eval_cores, args.record_workers))
         if n == 100:
             raise SystemExit("sample_efficiency: command failed")
         return {"test": 0.5, "test_completion": 0.4, "val": {1000: 0.5}, "best_step": 1000, "train_s": 9.0}
 
     fake = SimpleNamespace(build_parser=se.build_parser, record_demos=lambda task, n, args: tmp_path / "demos",
-                           run_cell=run_cell)
+                           run_cell=run_cell, check_cores=se.check_cores)
     monkeypatch.setattr(rt, "_sample_efficiency", lambda: fake)
     results = tmp_path / "r.json"
     with pytest.raises(SystemExit):
         rt.main(["run", "--tasks", "towers-of-hanoi", "--demos", "1", "10", "100", "--seeds", "1001",
-                 "--workdir", str(tmp_path / "w"), "--results", str(results)])
-    assert seen[0] == ("towers-of-hanoi", 1, 1001, 2000, 180.0, 4, [1000, 2000])
+                 "--workdir", str(tmp_path / "w"), "--results", str(results), "--eval-cores", "0",
+                 "--record-workers", "2"])
+    assert seen[0] == ("towers-of-hanoi", 1, 1001, 2000, 180.0, 4, [1000, 2000], [0], 2)
     cells = rt.load(results)["cells"]
     assert [(c["demos"], c["seed"], c["test_completion"]) for c in cells] == [(1, 1001, 0.4), (10, 1001, 0.4)]
     assert cells[0]["command"] == "python benchmarks/ravens_table.py run --recipe cpu-v2 --tasks towers-of-hanoi --demos 1 --seeds 1001"

@@ -250,3 +250,91 @@ def test_the_equivariant_backbone_gets_its_own_run_and_reaches_lerobot_train(se,
     assert not any(a.startswith("--policy.transport_query") for a in calls[0])
     with pytest.raises(SystemExit):
         se.main(["--backbone", "equivariant", "--fast", "--workdir", str(tmp_path / "w")])
+
+
+_FAKE_EVAL = """
+import json, sys, time
+from pathlib import Path
+seed, n, out = int(sys.argv[1]), int(sys.argv[2]), Path(sys.argv[3])
+out.mkdir(parents=True, exist_ok=True)
+rewards = [(s % 7) / 10 for s in range(seed, seed + n)]  # a deterministic score per episode seed
+metrics = {"sum_rewards": rewards, "max_rewards": rewards, "successes": [r >= 0.5 for r in rewards],
+           "video_paths": [], "predicted_video_paths": []}
+overall = {"avg_sum_reward": sum(rewards) / n, "pc_success": 100 * sum(r >= 0.5 for r in rewards) / n,
+           "n_episodes": n, "eval_s": 2.0 * n, "eval_ep_s": 2.0}
+(out / "eval_info.json").write_text(json.dumps({"per_task": [{"task_group": "ravens", "task_id": 0,
+                                                "metrics": metrics}], "overall": overall}))
+"""
+
+
+def test_shard_ranges_cover_the_episodes_in_order(se):
+    assert se.shard_ranges(1000, 100, 2) == [(1000, 50), (1050, 50)]
+    assert se.shard_ranges(5000, 5, 3) == [(5000, 2), (5002, 2), (5004, 1)]
+    assert se.shard_ranges(5000, 2, 4) == [(5000, 1), (5001, 1)]  # never an empty shard
+    assert se.shard_ranges(7, 3, 1) == [(7, 3)]
+
+
+def test_a_sharded_evaluation_merges_to_the_single_process_result_and_resumes(se, tmp_path, monkeypatch):
+    """--eval-cores: one process per shard of consecutive seeds (real subprocesses, both pinned
+    to core 0 so that the test runs on one CPU), merged into the eval_info one process over all
+    the seeds writes; a finished shard is reused, a missing one is run again."""
+    import sys
+
+    script = tmp_path / "fake_eval.py"
+    script.write_text(_FAKE_EVAL)
+    shard_calls = []
+
+    def fake_cmd(ckpt, task, args, seed, n, out):
+        shard_calls.append((seed, n))
+        return [sys.executable, str(script), str(seed), str(n), str(out)]
+
+    monkeypatch.setattr(se, "_eval_cmd", fake_cmd)
+    monkeypatch.setattr(se, "run", lambda cmd, log: __import__("subprocess").run(cmd, check=True))
+    ckpt = tmp_path / "train" / "checkpoints" / "001000" / "pretrained_model"
+    ckpt.mkdir(parents=True)
+    (ckpt / "model.safetensors").write_bytes(b"w")
+    single = se.evaluate(ckpt, "block-insertion", _args(se, tmp_path), 1000, 9, tmp_path / "single")
+    assert shard_calls == [(1000, 9)]
+    shard_calls.clear()
+    sharded_args = _args(se, tmp_path, "--eval-cores", "0", "0")
+    sharded = se.evaluate(ckpt, "block-insertion", sharded_args, 1000, 9, tmp_path / "sharded")
+    assert shard_calls == [(1000, 5), (1005, 4)]
+    one = json.loads((tmp_path / "single" / "eval_info.json").read_text())
+    merged = json.loads((tmp_path / "sharded" / "eval_info.json").read_text())
+    assert sharded == pytest.approx(single)
+    assert merged["per_task"][0]["metrics"]["sum_rewards"] == one["per_task"][0]["metrics"]["sum_rewards"]
+    for key in ("avg_sum_reward", "pc_success", "n_episodes", "eval_ep_s"):
+        assert merged["overall"][key] == pytest.approx(one["overall"][key]), key
+    assert merged["per_group"]["ravens"]["n_episodes"] == 9 and merged["shards"] == 2
+    # resumed: nothing runs again; with one shard's result gone, only that shard runs
+    shard_calls.clear()
+    assert se.evaluate(ckpt, "block-insertion", sharded_args, 1000, 9, tmp_path / "sharded") == sharded
+    assert shard_calls == []
+    (tmp_path / "sharded" / "evaluated.json").unlink()
+    (tmp_path / "sharded" / "shard1" / "eval_info.json").unlink()
+    assert se.evaluate(ckpt, "block-insertion", sharded_args, 1000, 9, tmp_path / "sharded") == sharded
+    assert shard_calls == [(1005, 4)]
+
+
+def test_a_failed_shard_names_its_log(se, tmp_path, monkeypatch):
+    import sys
+
+    monkeypatch.setattr(se, "_eval_cmd", lambda ckpt, task, args, seed, n, out: [sys.executable, "-c", "raise SystemExit(3)"])
+    ckpt = tmp_path / "ckpt"
+    ckpt.mkdir()
+    with pytest.raises(SystemExit, match="shard0.log"):
+        se.evaluate(ckpt, "block-insertion", _args(se, tmp_path, "--eval-cores", "0", "0"), 1000, 4, tmp_path / "ev")
+
+
+def test_eval_cores_and_record_workers_are_checked(se, tmp_path, capsys):
+    import os
+
+    for flags, field in ((["--eval-cores", "0", "0"], "--eval-cores: expected distinct"),
+                         (["--eval-cores", str(os.cpu_count())], "--eval-cores: expected distinct"),
+                         (["--record-workers", "0"], "--record-workers: expected an integer >= 1")):
+        ap = se.build_parser()
+        with pytest.raises(SystemExit):
+            se.check_cores(ap, ap.parse_args(["--workdir", str(tmp_path), *flags]))
+        assert field in capsys.readouterr().err
+    ap = se.build_parser()
+    se.check_cores(ap, ap.parse_args(["--eval-cores", "0", "--record-workers", "2"]))  # accepted
