@@ -12,6 +12,9 @@ partial table says which cells are missing.
     # run cells (each resumes from its last checkpoint when re-run; demos are recorded once per task)
     python benchmarks/ravens_table.py run --tasks towers-of-hanoi --demos 1 10
     python benchmarks/ravens_table.py run --tasks block-insertion --demos 1 --seeds 1000 1001 1002
+    # one long cell with a 2-core machine to itself: two recording workers, each evaluation's
+    # episodes split across both cores (the same seeds and scores as one process)
+    python benchmarks/ravens_table.py run --tasks palletizing-boxes --demos 100 --record-workers 2 --eval-cores 0 1
     # regenerate the tables from the results file (no training)
     python benchmarks/ravens_table.py table
     # which cells are missing
