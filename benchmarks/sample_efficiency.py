@@ -136,34 +136,29 @@ def merge_eval_infos(infos: list[dict]) -> dict:
     summed seconds and ``eval_ep_s`` that over the episodes: one core's time per episode, the
     figure a single process reports, not the shorter wall time of the shards side by side."""
     keys = ("sum_rewards", "max_rewards", "successes", "video_paths", "predicted_video_paths")
-    per_task: dict[tuple, dict] = {}
-    for info in infos:
-        for t in info["per_task"]:
-            acc = per_task.setdefault((t["task_group"], t["task_id"]), {k: [] for k in keys})
-            for k in keys:
-                acc[k].extend(t["metrics"].get(k, []))
+
+    def concat(parts) -> dict:
+        return {k: [x for part in parts for x in part.get(k, [])] for k in keys}
 
     def aggregate(acc: dict) -> dict:
         def mean(xs):
             return float(np.nanmean(np.asarray(xs, dtype=float))) if xs else float("nan")
         return {"avg_sum_reward": mean(acc["sum_rewards"]), "avg_max_reward": mean(acc["max_rewards"]),
                 "pc_success": mean(acc["successes"]) * 100 if acc["successes"] else float("nan"),
-                "n_episodes": len(acc["sum_rewards"]), "video_paths": list(acc["video_paths"]),
-                "predicted_video_paths": list(acc["predicted_video_paths"])}
+                "n_episodes": len(acc["sum_rewards"]), "video_paths": acc["video_paths"],
+                "predicted_video_paths": acc["predicted_video_paths"]}
 
-    groups: dict[str, dict] = {}
-    for (group, _), acc in per_task.items():
-        g = groups.setdefault(group, {k: [] for k in keys})
-        for k in keys:
-            g[k].extend(acc[k])
-    overall = {k: [x for acc in per_task.values() for x in acc[k]] for k in keys}
-    eval_s = float(sum(info["overall"].get("eval_s", 0.0) for info in infos))
-    merged_overall = aggregate(overall)
-    merged_overall["eval_s"] = eval_s
-    merged_overall["eval_ep_s"] = eval_s / max(1, merged_overall["n_episodes"])
+    parts: dict[tuple, list] = {}  # (task group, task id) -> its metrics in each shard, in seed order
+    for info in infos:
+        for t in info["per_task"]:
+            parts.setdefault((t["task_group"], t["task_id"]), []).append(t["metrics"])
+    per_task = {key: concat(ms) for key, ms in parts.items()}
+    groups = {g: concat(acc for (tg, _), acc in per_task.items() if tg == g) for g, _ in per_task}
+    overall = aggregate(concat(per_task.values()))
+    overall["eval_s"] = float(sum(info["overall"].get("eval_s", 0.0) for info in infos))
+    overall["eval_ep_s"] = overall["eval_s"] / max(1, overall["n_episodes"])
     return {"per_task": [{"task_group": g, "task_id": i, "metrics": acc} for (g, i), acc in per_task.items()],
-            "per_group": {g: aggregate(acc) for g, acc in groups.items()}, "overall": merged_overall,
-            "shards": len(infos)}
+            "per_group": {g: aggregate(acc) for g, acc in groups.items()}, "overall": overall, "shards": len(infos)}
 
 
 def _run_shards(jobs: list[tuple[list[str], Path, int]]) -> None:
@@ -211,8 +206,7 @@ def evaluate(ckpt: Path, task: str, args, seed: int, n: int, out: Path) -> float
         _run_shards([(_eval_cmd(ckpt, task, args, *r, d), d.with_suffix(".log"), core) for r, d, core in todo])
         for r, d, _ in todo:
             (d / "evaluated.json").write_text(json.dumps(_eval_what(ckpt, args, *r)) + "\n")
-        shard_dirs = [d for _, d, _ in shards]
-        infos = [json.loads((d / "eval_info.json").read_text()) for d in shard_dirs]
+        infos = [json.loads((d / "eval_info.json").read_text()) for _, d, _ in shards]
         out.mkdir(parents=True, exist_ok=True)
         info.write_text(json.dumps(merge_eval_infos(infos), indent=2) + "\n")
     else:
@@ -412,7 +406,7 @@ def record_demos(task: str, n: int, args) -> Path:
     demo_root = args.workdir / task / "demos"
     run([str(BIN / "ravens-record"), "--task", task, "--episodes", str(n), "--root", str(demo_root),
          "--heightmap-source", args.heightmap_source, "--no-progress",
-         *(["--workers", str(args.record_workers)] if getattr(args, "record_workers", 1) > 1 else [])],
+         *(["--workers", str(args.record_workers)] if args.record_workers > 1 else [])],
         args.workdir / task / "record.log")  # fmt: skip
     return demo_root
 
@@ -540,12 +534,9 @@ def write_table(results: list[dict], args, argv, eval_steps) -> None:
 
 def check_cores(ap: argparse.ArgumentParser, args) -> None:
     """``--eval-cores`` names distinct cores this machine has; ``--record-workers`` is >= 1."""
-    cores = args.eval_cores or []
-    have = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else list(range(os.cpu_count() or 1))
-    bad = [c for c in cores if c < 0 or c >= (os.cpu_count() or 1)]
-    if bad or len(set(cores)) != len(cores):
-        ap.error(f"--eval-cores: expected distinct CPU core numbers 0-{(os.cpu_count() or 1) - 1} "
-                 f"(this process may run on {have}), got {cores}")
+    cores, count = args.eval_cores or [], os.cpu_count() or 1
+    if any(c < 0 or c >= count for c in cores) or len(set(cores)) != len(cores):
+        ap.error(f"--eval-cores: expected distinct CPU core numbers 0-{count - 1}, got {cores}")
     if args.record_workers < 1:
         ap.error(f"--record-workers: expected an integer >= 1, got {args.record_workers}")
 
