@@ -209,3 +209,4 @@ def test_the_page_says_no_1000_demo_cell_ran_until_one_has(rt):
     page = rt.doc_page(data)
     assert "no cell run yet" not in page and "| block-insertion | - / 100 / 100 (all) | 90.0 / 100" in page
     assert "99.0 / 100 / 100 (all) |" in page
+    assert "1000 demos: run so far for block-insertion (" in page
