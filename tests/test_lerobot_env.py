@@ -40,6 +40,25 @@ def test_cli_parsing_of_env_type_and_task():
     assert cfg.type == "ravens" and cfg.task == "block-insertion-sixdof" and cfg.heightmap_source == "orthographic"
 
 
+def test_episode_end_parses_reaches_the_env_and_names_its_values():
+    """`--env.episode_end=ravens` (the paper's palletizing protocol) gets to the task."""
+    from dataclasses import dataclass
+
+    import draccus
+    from lerobot.envs.configs import EnvConfig
+
+    @dataclass
+    class Cli:
+        env: EnvConfig
+
+    cfg = draccus.parse(Cli, args=["--env.type=ravens", "--env.task=palletizing-boxes",
+                                   "--env.episode_end=ravens"]).env
+    assert cfg.episode_end == "ravens" and cfg.gym_kwargs["episode_end"] == "ravens"
+    assert make_env_config("ravens", task="palletizing-boxes").episode_end == "full"
+    with pytest.raises(ValueError, match=r"env.episode_end: expected one of \('full', 'ravens'\), got 'early'"):
+        make_env_config("ravens", task="palletizing-boxes", episode_end="early")
+
+
 def test_unknown_task_lists_valid_names():
     with pytest.raises(ValueError, match="block-insertion"):
         make_env_config("ravens", task="stack-all-the-things")

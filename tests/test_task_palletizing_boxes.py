@@ -136,3 +136,34 @@ def test_oracle_stacks_all_boxes():
             print(f"palletizing-boxes seed {seed}: {steps} steps, {time.time() - t:.1f} s")
     finally:
         env.close()
+
+
+@pytest.mark.parametrize("episode_end", ["full", "ravens"])
+def test_ravens_episode_end_is_the_first_action_after_the_last_spawn(episode_end):
+    """Ravens ends palletizing at the first reward call after the 18th box spawned, stacked or
+    not; the default episode runs on to success or the step limit."""
+    env = gym.make(TASK, heightmap_source="orthographic", episode_end=episode_end)
+    try:
+        env.reset(seed=3)
+        u, task = env.unwrapped, env.unwrapped.ravens_task
+        targets = task.goals[0].targets
+        for k in range(17):  # box k set on its stacked pose by hand: one action each, then the spawn
+            u.world.set_pose(task.boxes[k], targets[k])
+            task.after_step(u)
+            task.reward(u)
+            assert not task.done()
+        assert not task.to_spawn  # the 18th box has spawned and waits in the spawn half
+        assert task.total_reward == pytest.approx(17 / 18, abs=1e-6)
+        refused = u.oracle_action()
+        refused[7] = 3.0  # place x far outside the workspace: a no-op step, still an action
+        _, reward, terminated, truncated, info = env.step(refused)
+        assert reward == 0.0 and "place position" in info["action_error"]
+        assert terminated == (episode_end == "ravens") and not truncated
+        assert task.total_reward == pytest.approx(17 / 18, abs=1e-6)
+    finally:
+        env.close()
+
+
+def test_episode_end_names_its_values():
+    with pytest.raises(ValueError, match="episode_end: expected one of"):
+        PalletizingBoxes(episode_end="early")

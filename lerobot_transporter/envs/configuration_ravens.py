@@ -17,7 +17,7 @@ from .. import schema
 from ..schema import SPLITS
 from . import GYM_NAMESPACE, TASK_SHORT_NAMES, TASKS, get_task_class, gym_id, register_envs
 from .gym_env import HEIGHTMAP_SOURCES, RENDER_FPS
-from .tasks.base import resolve_split
+from .tasks.base import EPISODE_ENDS, resolve_split
 from .video import VIDEO_FPS, check_render_args, install_lerobot_eval_hooks
 
 
@@ -64,6 +64,10 @@ class RavensEnvConfig(EnvConfig):
             ``render_fps``; costs camera renders only in the episodes LeRobot renders).
         render_fps: capture rate of a camera ``render_view``, frames per simulated second
             (24: one frame every 20 simulation steps; must divide 480).
+        episode_end: ``full`` (an episode ends when the task is solved or at its step limit) or
+            ``ravens`` (``--env.episode_end=ravens``: also where the Ravens repository ends it
+            earlier, which only palletizing-boxes does: after the first action that follows its
+            last box's spawn; the protocol of the paper's palletizing numbers).
         mode: deprecated alias of ``split`` (``--env.mode``, and the field of configs saved
             before the rename): warns, and sets ``split``.
     """
@@ -79,6 +83,7 @@ class RavensEnvConfig(EnvConfig):
     render_mode: str = "rgb_array"
     render_view: str = "topdown"
     render_fps: int = VIDEO_FPS
+    episode_end: str = "full"
     features: dict[str, PolicyFeature] = field(default_factory=_features)
     features_map: dict[str, str] = field(default_factory=_features_map)
     mode: str | None = None  # deprecated alias of split
@@ -96,6 +101,8 @@ class RavensEnvConfig(EnvConfig):
         self.mode = None  # saved configs carry split only
         if self.split not in SPLITS:
             raise ValueError(f"env.split: expected one of {SPLITS}, got {self.split!r}")
+        if self.episode_end not in EPISODE_ENDS:
+            raise ValueError(f"env.episode_end: expected one of {EPISODE_ENDS}, got {self.episode_end!r}")
         if self.episode_length is not None and self.episode_length < 1:
             raise ValueError(f"env.episode_length: expected a positive number of steps, got {self.episode_length}")
         if self.include_state:
@@ -134,6 +141,7 @@ class RavensEnvConfig(EnvConfig):
             "include_state": self.include_state,
             "camera_noise": self.camera_noise,
             "split": self.split,
+            "episode_end": self.episode_end,
         }
 
 

@@ -74,6 +74,9 @@ class RavensEnv(gym.Env):
             during each primitive at ``render_fps`` frames per simulated second once
             ``render()`` is called in an episode (``envs/video.py``).
         render_fps: capture rate of a camera ``render_view``; must divide ``hz``.
+        episode_end: ``"full"`` (an episode ends when the task is solved or at the step limit)
+            or ``"ravens"`` (also where the Ravens repository ends it earlier: palletizing-boxes
+            after the first action that follows its last box's spawn, as in the paper's runs).
         mode: deprecated alias of ``split`` (warns).
     """
 
@@ -92,6 +95,7 @@ class RavensEnv(gym.Env):
         render_fps: int = VIDEO_FPS,
         include_state: bool = False,
         oracle: str = "stochastic",
+        episode_end: str = "full",
         *,
         mode: str | None = None,
     ):
@@ -109,7 +113,7 @@ class RavensEnv(gym.Env):
         self.include_cameras = bool(include_cameras)
         self.include_state = bool(include_state)
         self.camera_noise = bool(camera_noise)
-        self.ravens_task = task_cls(split=split, oracle=oracle)
+        self.ravens_task = task_cls(split=split, oracle=oracle, episode_end=episode_end)
         #: Task name and language goal as plain strings (LeRobot reads both).
         self.task = task
         self.task_description = self.ravens_task.description

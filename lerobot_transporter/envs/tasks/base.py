@@ -36,6 +36,10 @@ from ...schema import PIXEL_SIZE, SPLITS, Pose, encode_action
 #: The demonstrators: ``stochastic`` (pick pixel uniform over the visible mask, the paper's) and
 #: ``deterministic`` (the visible pixel nearest the object's origin).
 ORACLES = ("stochastic", "deterministic")
+#: Where an episode ends: ``"full"`` when the task is solved or at ``max_steps``;
+#: ``"ravens"`` also wherever the Ravens repository ends it earlier (only palletizing-boxes
+#: does: the first action after its last box has spawned, stacked or not).
+EPISODE_ENDS = ("full", "ravens")
 
 
 def resolve_split(split: str, mode: str | None, default: str, where: str, alias: str = "mode") -> str:
@@ -138,12 +142,17 @@ class Task:
     #: Largest number of task bodies in any episode (ground-truth state padding).
     max_objects: int = 8
 
-    def __init__(self, split: str = "train", *, mode: str | None = None, oracle: str = "stochastic"):
+    def __init__(self, split: str = "train", *, mode: str | None = None, oracle: str = "stochastic",
+                 episode_end: str = "full"):
         split = resolve_split(split, mode, "train", type(self).__name__)
         if split not in SPLITS:
             raise ValueError(f"split: expected 'train', 'val' or 'test', got {split!r}")
         if oracle not in ORACLES:
             raise ValueError(f"oracle: expected one of {ORACLES}, got {oracle!r}")
+        if episode_end not in EPISODE_ENDS:
+            raise ValueError(f"episode_end: expected one of {EPISODE_ENDS}, got {episode_end!r}")
+        #: Where episodes end (``EPISODE_ENDS``).
+        self.episode_end = episode_end
         #: The object split (``schema.SPLITS``).
         self.split = split
         #: The demonstrator (``ORACLES``).

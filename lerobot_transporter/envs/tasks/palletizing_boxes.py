@@ -29,10 +29,13 @@ Deliberate choices, differing from Ravens:
   reward), and at reset. Ravens runs it from inside ``reward()`` and then steps 480 fixed
   simulation steps on every call, spawn or not; here the spawned box is set down resting
   and the world's speed rule (``World.settle``) settles it, usually in a few steps.
-* No termination quirk: Ravens clears the goals (ending the episode) on the first reward
-  call after the last spawn if the stack is then incomplete, so the agent gets exactly one
-  action after the final spawn. Here the episode simply runs on until success or
-  ``max_steps`` (30 actions for 18 boxes), so a toppled box can still be put back.
+* No termination quirk by default: Ravens clears the goals (ending the episode) on the first
+  reward call after the last spawn, so the agent gets exactly one action after the final
+  spawn, stacked or not. Here the episode runs on until success or ``max_steps`` (30 actions
+  for 18 boxes), so a toppled box can still be put back; ``episode_end="ravens"``
+  (``--env.episode_end=ravens``) ends it where Ravens does, the protocol behind the paper's
+  numbers. An oracle episode that stacks every box with the action after its spawn
+  (18 actions) ends the same either way.
 * Target z: each layer rests on the one below (pallet top + k box heights). Ravens adds
   a 1 cm vertical margin per layer and a +0.03 m offset that float the targets above the
   pallet mesh; z is never scored and the place descends until contact, so this only moves
@@ -172,6 +175,10 @@ class PalletizingBoxes(Task):
     max_steps = 30
     description = "stack all the boxes on the pallet"
     max_objects = 19  # 18 boxes + the pallet
+    #: Reward calls so far, and the count at the last box's spawn (``episode_end="ravens"``);
+    #: ``reset`` starts both again.
+    reward_calls: int = 0
+    last_spawn_call: int | None = None
 
     def reset(self, env) -> None:
         super().reset(env)
@@ -198,6 +205,8 @@ class PalletizingBoxes(Task):
         targets = [targets[i] for i in order]
         self.box_sizes = {boxes[i]: layout[i][0] for i in range(len(layout))}
         self.to_spawn = list(self.boxes)
+        self.reward_calls = 0
+        self.last_spawn_call: int | None = None
         self.goals.append(
             Goal(
                 objects=[(b, 0.0) for b in self.boxes],
@@ -226,6 +235,8 @@ class PalletizingBoxes(Task):
         if not self.to_spawn or not self.goals or not self.spawn_half_empty(env):
             return False
         body = self.to_spawn.pop(0)
+        if not self.to_spawn:
+            self.last_spawn_call = self.reward_calls
         yaw = float(env.rng.random() * 2 * np.pi)
         z = self.box_sizes[body][2] / 2 + 0.0005
         set_parked(env.world, body, False)
@@ -236,6 +247,22 @@ class PalletizingBoxes(Task):
 
     def after_step(self, env) -> None:
         self.spawn_box(env)
+
+    def reward(self, env) -> float:
+        reward = super().reward(env)
+        self.reward_calls += 1
+        return reward
+
+    def done(self) -> bool:
+        """Solved, or (``episode_end="ravens"``) the first action after the last spawn is done.
+
+        The last box spawns after action k (counted as reward call k - 1, before the reward);
+        Ravens ends the episode at the next reward call, k + 1.
+        """
+        if super().done():
+            return True
+        return (self.episode_end == "ravens" and self.last_spawn_call is not None
+                and self.reward_calls > self.last_spawn_call + 1)
 
     # ---------------------------------------------------------------- oracle
     def place_pose_for(self, env, body: int, pick_pose, target_pose):
