@@ -309,8 +309,8 @@ def other_recipe_lines(data: dict, main: str) -> list[str]:
 
 def _thousand_demos_lead(data: dict) -> str:
     """The first sentence of the doc page's paragraph on 1000 demos: which tasks have such a cell."""
-    done = sorted({r["task"] for r in data.get("cells", []) if r["demos"] == 1000},
-                  key=lambda t: (*TASKS, SIXDOF).index(t) if t in (*TASKS, SIXDOF) else 99)
+    done = list(dict.fromkeys(r["task"] for r in sorted(data.get("cells", []), key=_task_order)
+                              if r["demos"] == 1000))
     if not done:
         return "1000 demos: no cell run yet; they come after the 30 cells at 1, 10 and 100. "
     return f"1000 demos: run so far for {', '.join(done)} (the last column of each recipe's table). "

@@ -206,7 +206,7 @@ class PalletizingBoxes(Task):
         self.box_sizes = {boxes[i]: layout[i][0] for i in range(len(layout))}
         self.to_spawn = list(self.boxes)
         self.reward_calls = 0
-        self.last_spawn_call: int | None = None
+        self.last_spawn_call = None
         self.goals.append(
             Goal(
                 objects=[(b, 0.0) for b in self.boxes],
